@@ -1,0 +1,269 @@
+"""sim.evaluation.metrics on cases with hand-computed answers."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from sim.evaluation.metrics import (
+    PAPER_TABLE1,
+    brier,
+    calibration,
+    findings,
+    method_summary,
+    reliability_bins,
+    roc_auc,
+    table1,
+)
+
+
+def _pair_count_auc(scores, labels):
+    """AUC by brute force: over all (positive, negative) pairs, 1 if ordered, 1/2 if tied."""
+    pos = [s for s, y in zip(scores, labels) if y]
+    neg = [s for s, y in zip(scores, labels) if not y]
+    wins = sum(1.0 if p > n else 0.5 if p == n else 0.0 for p, n in itertools.product(pos, neg))
+    return wins / (len(pos) * len(neg))
+
+
+# ----------------------------------------------------------------------------- Brier
+
+
+def test_brier_of_known_vectors():
+    # (0.9-1)^2 + (0.2-0)^2 + (0.5-1)^2 + (1-0)^2 = 0.01 + 0.04 + 0.25 + 1 = 1.30, / 4
+    assert brier([0.9, 0.2, 0.5, 1.0], [1, 0, 1, 0]) == pytest.approx(0.325, abs=1e-15)
+    assert brier([1.0, 0.0], [True, False]) == 0.0
+    assert brier([0.0, 1.0], [True, False]) == 1.0
+    assert brier([], []) is None
+
+
+def test_brier_rejects_bad_input():
+    with pytest.raises(ValueError):
+        brier([1.2], [1])
+    with pytest.raises(ValueError):
+        brier([0.5, 0.5], [1])
+    with pytest.raises(ValueError):
+        brier([0.5], [2])
+
+
+# ----------------------------------------------------------------------------- ROC AUC
+
+
+def test_auc_perfectly_separated_and_reversed():
+    scores = [0.1, 0.2, 0.3, 0.7, 0.8]
+    assert roc_auc(scores, [0, 0, 0, 1, 1]) == 1.0
+    assert roc_auc(scores, [1, 1, 1, 0, 0]) == 0.0
+
+
+def test_auc_with_ties():
+    # pairs (pos, neg): (0.5, 0.1) 1, (0.5, 0.5) 1/2, (0.9, 0.1) 1, (0.9, 0.5) 1 -> 3.5 / 4
+    assert roc_auc([0.1, 0.5, 0.5, 0.9], [0, 1, 0, 1]) == 0.875
+    # every score equal: every pair ties
+    assert roc_auc([0.4] * 5, [1, 0, 1, 0, 0]) == 0.5
+
+
+def test_auc_one_class_is_none():
+    assert roc_auc([0.1, 0.9], [1, 1]) is None
+    assert roc_auc([0.1, 0.9], [False, False]) is None
+    assert roc_auc([], []) is None
+
+
+def test_auc_matches_the_pair_count_on_random_tied_data():
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        n = int(rng.integers(2, 40))
+        scores = rng.integers(0, 6, n) / 5.0  # many ties
+        labels = rng.random(n) < 0.4
+        if labels.all() or not labels.any():
+            continue
+        assert roc_auc(scores, labels) == pytest.approx(_pair_count_auc(scores, labels),
+                                                        abs=1e-12)
+
+
+# ----------------------------------------------------------------------------- bins
+
+
+def test_reliability_bins_of_known_data():
+    p_f = [0.0, 0.05, 0.1, 0.3, 0.35, 0.999, 1.0, 1.0]
+    success = [0, 1, 1, 1, 0, 1, 1, 0]
+    bins = reliability_bins(p_f, success)
+    assert len(bins) == 10
+    assert [(b["lo"], b["hi"]) for b in bins] == [(k / 10, (k + 1) / 10) for k in range(10)]
+    assert [b["count"] for b in bins] == [2, 1, 0, 2, 0, 0, 0, 0, 0, 3]
+    assert bins[0]["mean_p_f"] == pytest.approx(0.025) and bins[0]["success_rate"] == 0.5
+    assert bins[1]["mean_p_f"] == 0.1 and bins[1]["success_rate"] == 1.0  # 0.1 opens bin 1
+    assert bins[3]["mean_p_f"] == pytest.approx(0.325) and bins[3]["success_rate"] == 0.5
+    assert bins[9]["mean_p_f"] == pytest.approx(2.999 / 3)  # 1.0 is in the last, closed bin
+    assert bins[9]["success_rate"] == pytest.approx(2 / 3)
+    for empty in (bins[2], bins[4], bins[8]):
+        assert empty["mean_p_f"] is None and empty["success_rate"] is None
+
+
+def test_reliability_bins_other_counts_and_edges():
+    bins = reliability_bins([0.5, 0.25, 0.75], [1, 0, 1], bins=4)
+    assert [b["count"] for b in bins] == [0, 1, 1, 1]  # each edge value opens the upper bin
+    assert reliability_bins([], [], bins=3) == [
+        {"lo": lo, "hi": hi, "count": 0, "mean_p_f": None, "success_rate": None}
+        for lo, hi in ((0.0, 1 / 3), (1 / 3, 2 / 3), (2 / 3, 1.0))]
+    with pytest.raises(ValueError):
+        reliability_bins([0.5], [1], bins=0)
+
+
+def test_calibration_object():
+    doc = calibration([0.9, 0.2, 0.5, 1.0], [True, False, True, False])
+    assert list(doc) == ["trials", "positives", "brier", "roc_auc", "bins"]
+    assert doc["trials"] == 4 and doc["positives"] == 2
+    assert doc["brier"] == pytest.approx(0.325)
+    assert doc["roc_auc"] == pytest.approx(_pair_count_auc([0.9, 0.2, 0.5, 1.0], [1, 0, 1, 0]))
+    assert sum(b["count"] for b in doc["bins"]) == 4
+    empty = calibration([], [])
+    assert empty["brier"] is None and empty["roc_auc"] is None and empty["trials"] == 0
+
+
+# ----------------------------------------------------------------------------- Table I
+
+
+def _trials(success=0, part=0, table=0, missed=0):
+    outcomes = {"success": success, "approach_collision_part": part,
+                "approach_collision_table": table, "missed": missed}
+    return {"trials": success + part + table + missed, "success": success,
+            "approach_collision_part": part, "approach_collision_table": table,
+            "outcomes": {k: v for k, v in outcomes.items() if v}}
+
+
+AUDIT = {"similarity": 0.8, "chamfer_mm": 0.5, "hausdorff_mm": 3.0, "volume_ratio": None,
+         "gamma": 0.1}
+
+
+def test_paper_table1():
+    assert PAPER_TABLE1 == {
+        "delete": {"mean_coverage": 0.79, "pct_collision_true": 6.9, "similarity": 1.05},
+        "bbox": {"mean_coverage": 0.70, "pct_collision_true": 0.0, "similarity": 2.60},
+        "hull": {"mean_coverage": 0.74, "pct_collision_true": 0.0, "similarity": 3.22}}
+
+
+def test_method_summary():
+    poses = [{"pose_id": 0, "probability": 0.6, "grasps": 8, "executable": 40, "coverage": 0.7}]
+    row = method_summary(grasps=8, collision_true=2, coverage_top_pose=0.7, coverage_poses=poses,
+                         trials=_trials(success=3, part=1, table=1, missed=3), audit=AUDIT,
+                         package_faces=120)
+    assert row["pct_collision_true"] == 25.0
+    assert row["trials"] == 8 and row["success"] == 3 and row["lift_success"] == 0.375
+    assert row["approach_collisions"] == 2 and row["pct_collision_physics"] == 25.0
+    assert row["outcomes"] == {"success": 3, "approach_collision_part": 1,
+                               "approach_collision_table": 1, "missed": 3}
+    assert row["similarity"] == 0.8 and row["package_faces"] == 120
+    assert row["distortion"] == {"chamfer_mm": 0.5, "hausdorff_mm": 3.0, "volume_ratio": None}
+    assert row["coverage_poses"] == poses
+
+
+def test_method_summary_with_nothing_planned_or_simulated():
+    row = method_summary(grasps=0, collision_true=0, coverage_top_pose=0.0, coverage_poses=[],
+                         trials=_trials())
+    assert row["pct_collision_true"] is None and row["lift_success"] is None
+    assert row["pct_collision_physics"] is None
+    assert row["similarity"] is None and row["distortion"] is None and row["package_faces"] is None
+    with pytest.raises(ValueError):
+        method_summary(grasps=1, collision_true=2, coverage_top_pose=0.5, coverage_poses=[],
+                       trials=_trials())
+
+
+def _part(name, **methods):
+    return {"name": name, "methods": methods}
+
+
+def _row(grasps, collisions, coverage, poses, trials, similarity):
+    audit = None if similarity is None else {**AUDIT, "similarity": similarity}
+    return method_summary(
+        grasps=grasps, collision_true=collisions, coverage_top_pose=coverage,
+        coverage_poses=[{"pose_id": i, "probability": 0.5, "grasps": grasps, "executable": 10,
+                         "coverage": c} for i, c in enumerate(poses)],
+        trials=trials, audit=audit)
+
+
+def _per_part():
+    """Three parts; part c has no delete grasps (coverage 0: E not empty) and no trials."""
+    return [
+        _part("a", delete=_row(10, 1, 0.9, [0.9, 0.5], _trials(success=6, part=2, missed=2), 0.5),
+              hull=_row(8, 0, 0.8, [0.8], _trials(success=4, missed=4), 0.9)),
+        _part("b", delete=_row(10, 0, 0.6, [0.6], _trials(success=5, missed=5), 0.7),
+              hull=_row(5, 0, 0.5, [0.5, 0.3, 0.1], _trials(success=1, table=1), 0.8)),
+        _part("c", delete=_row(0, 0, 0.0, [], _trials(), 0.3),
+              hull=_row(4, 0, 0.3, [0.3], _trials(success=2, missed=2), None)),
+    ]
+
+
+def test_table1_of_hand_made_parts():
+    table = table1(_per_part(), ["delete", "hull"])
+    assert list(table) == ["delete", "hull"]
+    delete, hull = table["delete"], table["hull"]
+    assert list(delete) == ["mean_coverage", "mean_coverage_poses", "pct_collision_true",
+                            "pct_collision_physics", "lift_success", "similarity", "parts",
+                            "parts_with_grasps", "grasps", "trials"]
+    # part c without grasps enters the mean coverage with alpha = 0
+    assert delete["mean_coverage"] == pytest.approx((0.9 + 0.6 + 0.0) / 3)
+    # per part mean over poses (a: 0.7, b: 0.6), c lists no pose and is left out
+    assert delete["mean_coverage_poses"] == pytest.approx((0.7 + 0.6) / 2)
+    assert delete["pct_collision_true"] == pytest.approx(100 * 1 / 20)  # pooled
+    assert delete["pct_collision_physics"] == pytest.approx(100 * 2 / 20)
+    assert delete["lift_success"] == pytest.approx(11 / 20)
+    assert delete["similarity"] == pytest.approx(0.5)
+    assert (delete["parts"], delete["parts_with_grasps"], delete["grasps"], delete["trials"]) \
+        == (3, 2, 20, 20)
+    assert hull["mean_coverage"] == pytest.approx((0.8 + 0.5 + 0.3) / 3)
+    assert hull["mean_coverage_poses"] == pytest.approx((0.8 + 0.3 + 0.3) / 3)
+    assert hull["pct_collision_true"] == 0.0
+    assert hull["pct_collision_physics"] == pytest.approx(100 * 1 / 14)
+    assert hull["lift_success"] == pytest.approx(7 / 14)
+    assert hull["similarity"] == pytest.approx((0.9 + 0.8) / 2)  # c has none: left out
+    assert (hull["parts_with_grasps"], hull["grasps"], hull["trials"]) == (3, 17, 14)
+
+
+def test_table1_nulls_and_missing_methods():
+    parts = [_part("x", unmasked=_row(0, 0, None, [], _trials(), None))]
+    row = table1(parts, ["unmasked"])["unmasked"]
+    assert row["mean_coverage"] is None and row["mean_coverage_poses"] is None
+    assert row["pct_collision_true"] is None and row["lift_success"] is None
+    assert row["similarity"] is None and row["parts"] == 1 and row["parts_with_grasps"] == 0
+    with pytest.raises(ValueError, match="bbox"):
+        table1(parts, ["bbox"])
+
+
+# ----------------------------------------------------------------------------- findings
+
+
+def _table(delete_pct, bbox_pct, hull_pct, bbox_cover, hull_cover):
+    return {"delete": {"pct_collision_true": delete_pct, "mean_coverage": 0.8},
+            "bbox": {"pct_collision_true": bbox_pct, "mean_coverage": bbox_cover},
+            "hull": {"pct_collision_true": hull_pct, "mean_coverage": hull_cover}}
+
+
+def test_findings_hold():
+    found = findings(_table(6.9, 0.0, 0.0, 0.70, 0.74))
+    assert list(found) == ["delete_collides", "supersets_do_not_collide",
+                           "hull_covers_more_than_bbox"]
+    assert all(f["holds"] for f in found.values())
+    assert "6.9 %" in found["delete_collides"]["reason"]
+    assert "0.740" in found["hull_covers_more_than_bbox"]["reason"]
+
+
+def test_findings_fail():
+    found = findings(_table(0.0, 0.0, 1.5, 0.74, 0.74))
+    assert not found["delete_collides"]["holds"]
+    assert not found["supersets_do_not_collide"]["holds"]
+    assert "1.5 % (hull)" in found["supersets_do_not_collide"]["reason"]
+    assert not found["hull_covers_more_than_bbox"]["holds"]  # equal is not more
+    found = findings(_table(2.0, 0.5, 0.0, 0.8, 0.6))
+    assert found["delete_collides"]["holds"]
+    assert not found["supersets_do_not_collide"]["holds"]
+    assert not found["hull_covers_more_than_bbox"]["holds"]
+
+
+def test_findings_with_missing_numbers_do_not_hold():
+    found = findings({"delete": {"pct_collision_true": None, "mean_coverage": None},
+                      "hull": {"pct_collision_true": 0.0, "mean_coverage": 0.5}})
+    assert not any(f["holds"] for f in found.values())
+    assert "pct_collision_true of delete" in found["delete_collides"]["reason"]
+    assert "pct_collision_true of bbox" in found["supersets_do_not_collide"]["reason"]
+    assert "mean_coverage of bbox" in found["hull_covers_more_than_bbox"]["reason"]
