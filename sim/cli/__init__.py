@@ -14,6 +14,7 @@ from sim.cli import (  # noqa: F401  (registration)
     parts_cmd,
     plan_cmd,
     poses_cmd,
+    regress_cmd,
     simulate_cmd,
 )
 
