@@ -1,0 +1,342 @@
+"""The evaluation report: index.html, summary.md and CSV tables written from metrics.json.
+
+:func:`write_report` reads a ``ppgp.metrics/1`` document (``/work/notes`` schema, README
+"Report") and writes, each file atomically, into the report folder:
+
+- ``table1.csv``: one row per method of ``table1`` with the paper's Table I beside it
+- ``per_part.csv``: one row per part and method (``outcomes.*`` and ``distortion.*`` columns
+  flatten those objects)
+- ``coverage_poses.csv``: one row per part, method and stable pose
+- ``calibration.csv``: the reliability bins
+- ``timings.csv``: seconds per part, method and stage, only when timings are given
+- ``summary.md`` and ``index.html``: the same content (Table I ours beside the paper's, the
+  findings, the per-part table, the calibration, the figures) as Markdown and as one HTML page
+  that opens offline (inline style, no script, figures by relative file name beside it)
+
+Floats in CSV files have a fixed number of decimals, so the same metrics give the same bytes.
+The figures linked are those of ``metrics["figures"]`` that exist in the folder.
+"""
+
+from __future__ import annotations
+
+import csv
+import html
+import io
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from urllib.parse import quote
+
+from planner.jsonio import write_bytes_atomic
+
+CSV_DECIMALS = 6
+TABLE1_FIELDS = ("mean_coverage", "mean_coverage_poses", "pct_collision_true",
+                 "pct_collision_physics", "lift_success", "similarity", "parts",
+                 "parts_with_grasps", "grasps", "trials")
+PAPER_FIELDS = ("mean_coverage", "pct_collision_true", "similarity")
+PART_FIELDS = ("name", "file", "units", "gamma", "faces", "top_pose")
+PART_METHOD_FIELDS = ("grasps", "coverage_top_pose", "collision_true", "pct_collision_true",
+                      "trials", "success", "lift_success", "approach_collisions",
+                      "pct_collision_physics", "similarity", "package_faces")
+POSE_FIELDS = ("pose_id", "probability", "grasps", "executable", "coverage")
+BIN_FIELDS = ("lo", "hi", "count", "mean_p_f", "success_rate")
+STAGES = ("mask", "audit", "plan", "executable", "simulate")
+METHOD_NAMES = {"unmasked": "Unmasked (baseline)", "delete": "Mesh deletion",
+                "bbox": "Bounding box", "hull": "Convex hull"}
+
+__all__ = ["write_report"]
+
+
+# ----------------------------------------------------------------------------- CSV tables
+
+def _csv_value(value: object) -> str:
+    """A CSV cell: null empty, booleans true/false, floats with CSV_DECIMALS decimals."""
+    if value is None:
+        return ""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return f"{value + 0.0:.{CSV_DECIMALS}f}"
+    return str(value)
+
+
+def _csv_text(header: list[str], rows: list[list[object]]) -> str:
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(header)
+    writer.writerows([[_csv_value(v) for v in row] for row in rows])
+    return buffer.getvalue()
+
+
+def _scalar_keys(objects: list[dict | None]) -> list[str]:
+    """Sorted union of the keys with scalar (non-container) values over ``objects``."""
+    return sorted({k for obj in objects if obj for k, v in obj.items()
+                   if not isinstance(v, (dict, list))})
+
+
+def _table1_csv(metrics: dict) -> str:
+    paper = metrics.get("paper_table1", {})
+    header = ["method", *TABLE1_FIELDS, *(f"paper_{f}" for f in PAPER_FIELDS)]
+    rows = [[method, *(row.get(f) for f in TABLE1_FIELDS),
+             *(paper.get(method, {}).get(f) for f in PAPER_FIELDS)]
+            for method, row in metrics["table1"].items()]
+    return _csv_text(header, rows)
+
+
+def _part_methods(metrics: dict) -> list[tuple[dict, str, dict]]:
+    """(part, method, method record) over ``per_part`` in campaign and method order."""
+    return [(part, method, record) for part in metrics["per_part"]
+            for method, record in part["methods"].items()]
+
+
+def _per_part_csv(metrics: dict) -> str:
+    entries = _part_methods(metrics)
+    outcomes = _scalar_keys([r.get("outcomes") for _, _, r in entries])
+    distortion = _scalar_keys([r.get("distortion") for _, _, r in entries])
+    header = [*PART_FIELDS, "method", *PART_METHOD_FIELDS,
+              *(f"outcomes.{k}" for k in outcomes), *(f"distortion.{k}" for k in distortion)]
+    rows = [[*(part.get(f) for f in PART_FIELDS), method, *(r.get(f) for f in PART_METHOD_FIELDS),
+             *((r.get("outcomes") or {}).get(k, 0) for k in outcomes),
+             *((r.get("distortion") or {}).get(k) for k in distortion)]
+            for part, method, r in entries]
+    return _csv_text(header, rows)
+
+
+def _coverage_poses_csv(metrics: dict) -> str:
+    rows = [[part["name"], method, *(pose.get(f) for f in POSE_FIELDS)]
+            for part, method, r in _part_methods(metrics) for pose in r.get("coverage_poses", [])]
+    return _csv_text(["name", "method", *POSE_FIELDS], rows)
+
+
+def _calibration_csv(metrics: dict) -> str:
+    rows = [[b.get(f) for f in BIN_FIELDS] for b in metrics["calibration"]["bins"]]
+    return _csv_text(list(BIN_FIELDS), rows)
+
+
+def _timings_csv(timings: dict) -> str:
+    entries = [(part["name"], method, stages) for part in timings["per_part"]
+               for method, stages in part["methods"].items()]
+    extra = [k for k in _scalar_keys([s for _, _, s in entries]) if k not in STAGES]
+    stages = [*STAGES, *extra]
+    rows = [[name, method, *(s.get(k) for k in stages)] for name, method, s in entries]
+    return _csv_text(["name", "method", *stages], rows)
+
+
+# ----------------------------------------------------------------------------- the document
+
+@dataclass(frozen=True)
+class _Table:
+    header: list[str]
+    rows: list[list[str]]
+
+
+@dataclass(frozen=True)
+class _Bullets:
+    items: list[str]
+
+
+@dataclass(frozen=True)
+class _Image:
+    file: str
+    caption: str
+
+
+@dataclass(frozen=True)
+class _Links:
+    items: list[tuple[str, str]]  # (file, text)
+
+
+_Block = str | _Table | _Bullets | _Image | _Links  # a str is a paragraph of plain text
+
+
+def _fixed(value: float | None, decimals: int) -> str:
+    return "n/a" if value is None else f"{value + 0.0:.{decimals}f}"
+
+
+def _method_name(method: str) -> str:
+    return METHOD_NAMES.get(method, method)
+
+
+def _campaign_text(metrics: dict) -> str:
+    c = metrics["campaign"]
+    return (f"{c['parts']} parts; methods {', '.join(c['methods'])} and the unmasked baseline; "
+            f"gripper {c['gripper']}; n = {c['n']} grasps per stable pose, tau = {c['tau']}; "
+            f"top {c['sim_grasps']} grasps simulated per part and method; executable set "
+            f"sampled up to {c['executable_sample']} candidates per pose; seed {c['seed']}.")
+
+
+def _table1_section(metrics: dict) -> list[_Block]:
+    paper = metrics.get("paper_table1", {})
+    header = ["method", "mean alpha (ours)", "mean alpha (paper)", "% collision true (ours)",
+              "% collision true (paper)", "similarity (ours)", "similarity (paper)",
+              "% collision physics", "lift success", "mean alpha, all poses",
+              "parts with grasps"]
+    rows = []
+    for method, row in metrics["table1"].items():
+        theirs = paper.get(method)
+        rows.append([
+            _method_name(method),
+            _fixed(row.get("mean_coverage"), 3), _fixed(theirs and theirs["mean_coverage"], 2),
+            _fixed(row.get("pct_collision_true"), 1),
+            _fixed(theirs and theirs["pct_collision_true"], 1),
+            _fixed(row.get("similarity"), 3), _fixed(theirs and theirs["similarity"], 2),
+            _fixed(row.get("pct_collision_physics"), 1), _fixed(row.get("lift_success"), 3),
+            _fixed(row.get("mean_coverage_poses"), 3),
+            f"{row.get('parts_with_grasps', 0)} / {row.get('parts', 0)}"])
+    return [_Table(header, rows),
+            "Mean alpha: coverage of the executable set on the true part by the planned grasps, "
+            "most probable stable pose, mean over parts. % collision true: planned grasps that "
+            "collide with the exact true mesh (python-fcl); % collision physics: simulated "
+            "trials ending in an approach collision; lift success: lifted / simulated trials. "
+            "The paper's numbers are its Table I (23 Thingiverse parts). Its similarity is the "
+            "MV-CNN kernel of Dex-Net 1.0 on its own scale; ours is the depth-image similarity in "
+            "[0, 1] (1 = identical): compare the order of the methods, not the values."]
+
+
+def _findings_section(findings: dict) -> list[_Block]:
+    verdict = {True: "holds", False: "does not hold", None: "undecided"}
+    return [_Bullets([f"{f.get('claim', name)}: {verdict[f.get('holds')]}. {f.get('reason', '')}"
+                      .rstrip() for name, f in findings.items()])]
+
+
+def _per_part_section(metrics: dict) -> list[_Block]:
+    header = ["part", "gamma", "faces", "method", "grasps", "alpha top pose",
+              "% collision true", "% collision physics", "lift success", "trials", "similarity"]
+    rows = [[part["name"], _fixed(part["gamma"], 3), str(part["faces"]), _method_name(method),
+             str(r["grasps"]), _fixed(r.get("coverage_top_pose"), 3),
+             _fixed(r.get("pct_collision_true"), 1), _fixed(r.get("pct_collision_physics"), 1),
+             _fixed(r.get("lift_success"), 3), str(r.get("trials", 0)),
+             _fixed(r.get("similarity"), 3)]
+            for part, method, r in _part_methods(metrics)]
+    return [_Table(header, rows)]
+
+
+def _calibration_section(metrics: dict) -> list[_Block]:
+    c = metrics["calibration"]
+    rows = [[f"{b['lo']:.1f}-{b['hi']:.1f}", str(b["count"]), _fixed(b["mean_p_f"], 3),
+             _fixed(b["success_rate"], 3)] for b in c["bins"]]
+    return [f"Does P_F predict lifting? {c['trials']} simulated trials, {c['positives']} lifted; "
+            f"Brier score {_fixed(c['brier'], 4)} (0 is perfect), ROC AUC "
+            f"{_fixed(c['roc_auc'], 3)} (0.5 is chance; n/a when one class only).",
+            _Table(["P_F bin", "trials", "mean P_F", "success rate"], rows)]
+
+
+def _figure_files(metrics: dict) -> list[tuple[str, str]]:
+    """(file, caption) of every figure metrics lists, in report order."""
+    figures = metrics.get("figures", {})
+    named = [("figure6_privacy", "Figure 6 (left): privacy-coverage tradeoff"),
+             ("figure6_robustness", "Figure 6 (right): robustness-coverage tradeoff"),
+             ("calibration", "Reliability diagram: P_F against simulated lift success")]
+    files = [(figures[key], caption) for key, caption in named if figures.get(key)]
+    files += [(f["file"], f"Figure 7: {f['part']}, original (left) and masked (right), private "
+                          f"zone in blue, top grasps coloured by P_F")
+              for f in figures.get("figure7", [])]
+    return files
+
+
+def _document(folder: Path, metrics: dict, csv_files: list[str]) -> list[tuple[str, list[_Block]]]:
+    """The report's sections as (heading, blocks)."""
+    figures = [_Image(file, caption) for file, caption in _figure_files(metrics)
+               if (folder / file).is_file()]
+    files = [(name, name) for name in ("metrics.json", "timings.json") if (folder / name).is_file()]
+    files += [(name, name) for name in csv_files]
+    sections = [("Campaign", [_campaign_text(metrics)]),
+                ("Table I", _table1_section(metrics))]
+    if metrics.get("findings"):
+        sections.append(("The paper's findings on our parts", _findings_section(metrics["findings"])))
+    sections += [("Per part", _per_part_section(metrics)),
+                 ("Calibration", _calibration_section(metrics)),
+                 ("Figures", figures or ["No figure was rendered."]),
+                 ("Files", [_Links(files)])]
+    return sections
+
+
+# ----------------------------------------------------------------------------- renderers
+
+def _md_cell(text: str) -> str:
+    return text.replace("|", "\\|")
+
+
+def _markdown(title: str, sections: list[tuple[str, list[_Block]]]) -> str:
+    out = [f"# {title}", ""]
+    for heading, blocks in sections:
+        out += [f"## {heading}", ""]
+        for block in blocks:
+            if isinstance(block, str):
+                out += [block, ""]
+            elif isinstance(block, _Table):
+                out.append("| " + " | ".join(map(_md_cell, block.header)) + " |")
+                out.append("|" + "---|" * len(block.header))
+                out += ["| " + " | ".join(map(_md_cell, row)) + " |" for row in block.rows]
+                out.append("")
+            elif isinstance(block, _Bullets):
+                out += [f"- {item}" for item in block.items] + [""]
+            elif isinstance(block, _Image):
+                out += [f"![{block.caption}]({quote(block.file)})", "", f"*{block.caption}*", ""]
+            else:
+                out += [f"- [{text}]({quote(file)})" for file, text in block.items] + [""]
+    return "\n".join(out)
+
+
+_STYLE = ("body{font-family:sans-serif;max-width:75em;margin:1em auto;padding:0 1em;color:#222}"
+          "table{border-collapse:collapse;margin:0.5em 0}"
+          "th,td{border:1px solid #bbb;padding:0.2em 0.5em;text-align:right}"
+          "th:first-child,td:first-child{text-align:left}th{background:#eee}"
+          "figure{margin:1em 0}img{max-width:100%}figcaption{font-style:italic}")
+
+
+def _html(title: str, sections: list[tuple[str, list[_Block]]]) -> str:
+    e = html.escape
+    out = ["<!DOCTYPE html>", '<html lang="en">', "<head>", '<meta charset="utf-8">',
+           f"<title>{e(title)}</title>", f"<style>{_STYLE}</style>", "</head>", "<body>",
+           f"<h1>{e(title)}</h1>"]
+    for heading, blocks in sections:
+        out.append(f"<h2>{e(heading)}</h2>")
+        for block in blocks:
+            if isinstance(block, str):
+                out.append(f"<p>{e(block)}</p>")
+            elif isinstance(block, _Table):
+                out.append("<table>")
+                out.append("<tr>" + "".join(f"<th>{e(h)}</th>" for h in block.header) + "</tr>")
+                out += ["<tr>" + "".join(f"<td>{e(c)}</td>" for c in row) + "</tr>"
+                        for row in block.rows]
+                out.append("</table>")
+            elif isinstance(block, _Bullets):
+                out += ["<ul>", *(f"<li>{e(item)}</li>" for item in block.items), "</ul>"]
+            elif isinstance(block, _Image):
+                out.append(f'<figure><img src="{e(quote(block.file))}" alt="{e(block.caption)}">'
+                           f"<figcaption>{e(block.caption)}</figcaption></figure>")
+            else:
+                out += ["<ul>", *(f'<li><a href="{e(quote(file))}">{e(text)}</a></li>'
+                                  for file, text in block.items), "</ul>"]
+    out += ["</body>", "</html>", ""]
+    return "\n".join(out)
+
+
+# ----------------------------------------------------------------------------- entry point
+
+def write_report(folder: str | os.PathLike, metrics: dict, timings: dict | None = None) -> None:
+    """Write the report files for ``metrics`` (a ``ppgp.metrics/1`` dict) into ``folder``.
+
+    timings : a ``ppgp.timings/1`` dict (``{"per_part": [{"name", "methods": {METHOD:
+        {"mask", "audit", "plan", "executable", "simulate"}}}]}``, seconds), or None to write
+        no ``timings.csv`` (the one file that differs between runs)
+
+    The folder is created if needed. Figures are not drawn here: the report links those of
+    ``metrics["figures"]`` already in the folder. ``metrics["findings"]`` (``{name: {"claim": str
+    (optional, shown instead of the name), "holds": bool | None, "reason": str}}``), when
+    present, is shown.
+    """
+    folder = Path(folder)
+    tables = {"table1.csv": _table1_csv(metrics), "per_part.csv": _per_part_csv(metrics),
+              "coverage_poses.csv": _coverage_poses_csv(metrics),
+              "calibration.csv": _calibration_csv(metrics)}
+    if timings is not None:
+        tables["timings.csv"] = _timings_csv(timings)
+    for name, text in tables.items():
+        write_bytes_atomic(folder / name, text.encode("utf-8"))
+    title = f"ppgp evaluation: {metrics['campaign']['name']}"
+    summary_sections = _document(folder, metrics, [*tables, "index.html"])
+    write_bytes_atomic(folder / "summary.md", _markdown(title, summary_sections).encode("utf-8"))
+    page_sections = _document(folder, metrics, [*tables, "summary.md"])
+    write_bytes_atomic(folder / "index.html", _html(title, page_sections).encode("utf-8"))

@@ -1,0 +1,192 @@
+"""The report writer on a hand-made ppgp.metrics/1 dict: offline HTML linking only files that exist,
+CSV tables carrying the numbers, the paper's Table I beside ours, identical bytes on a rewrite."""
+
+from __future__ import annotations
+
+import csv
+import shutil
+from html.parser import HTMLParser
+from urllib.parse import unquote
+
+import pytest
+
+from sim.evaluation.figures import reliability_png
+from sim.evaluation.report import write_report
+
+METHODS = ("unmasked", "delete", "bbox", "hull")
+PAPER = {"delete": {"mean_coverage": 0.79, "pct_collision_true": 6.9, "similarity": 1.05},
+         "bbox": {"mean_coverage": 0.70, "pct_collision_true": 0.0, "similarity": 2.60},
+         "hull": {"mean_coverage": 0.74, "pct_collision_true": 0.0, "similarity": 3.22}}
+# Our Table I: (mean_coverage, pct_collision_true, similarity, lift_success) per method.
+OURS = {"unmasked": (0.9375, 0.0, None, 0.95), "delete": (0.8125, 12.5, 0.875, 0.75),
+        "bbox": (0.5625, 0.0, 0.625, 0.8), "hull": (0.6875, 0.0, 0.75, 0.85)}
+
+
+def _method_record(part_index: int, method_index: int) -> dict:
+    grasps = 8 + part_index
+    collide = 1 if METHODS[method_index] == "delete" else 0
+    coverage = 0.5 + 0.125 * method_index - 0.0625 * part_index
+    return {"grasps": grasps, "coverage_top_pose": coverage,
+            "coverage_poses": [{"pose_id": pose, "probability": 0.5 - 0.25 * pose, "grasps": grasps,
+                                "executable": 100 + pose, "coverage": coverage - 0.01 * pose}
+                               for pose in range(2)],
+            "collision_true": collide, "pct_collision_true": 100.0 * collide / grasps,
+            "trials": 4, "success": 3, "lift_success": 0.75, "approach_collisions": collide,
+            "pct_collision_physics": 25.0 * collide, "outcomes": {"lifted": 3, "dropped": 1 - collide,
+                                                                  **({"approach_collision_part": 1} if collide else {})},
+            "similarity": None if method_index == 0 else 0.6 + 0.1 * method_index,
+            "distortion": None if method_index == 0 else {"chamfer_mm": 0.25 * method_index,
+                                                          "volume_ratio": None},
+            "package_faces": None if method_index == 0 else 1000 + method_index}
+
+
+def _metrics() -> dict:
+    parts = [{"name": name, "file": f"{name}.stl", "units": "mm", "gamma": 0.125 * (i + 1),
+              "faces": 2000 + i, "top_pose": 0,
+              "methods": {m: _method_record(i, j) for j, m in enumerate(METHODS)}}
+             for i, name in enumerate(("alpha_part", "beta_part"))]
+    bins = [{"lo": i / 10, "hi": (i + 1) / 10, "count": 0 if i < 8 else 8,
+             "mean_p_f": None if i < 8 else i / 10 + 0.05, "success_rate": None if i < 8 else 0.75}
+            for i in range(10)]
+    return {
+        "format": "ppgp.metrics/1",
+        "campaign": {"name": "unit", "seed": 0, "n": 100, "sim_grasps": 4, "tau": 0.01,
+                     "methods": ["delete", "bbox", "hull"], "gripper": "franka_hand",
+                     "executable_sample": 5000, "parts": 2},
+        "paper_table1": PAPER,
+        "table1": {m: {"mean_coverage": cov, "mean_coverage_poses": cov - 0.0625,
+                       "pct_collision_true": pct, "pct_collision_physics": pct / 2,
+                       "lift_success": lift, "similarity": sim, "parts": 2, "parts_with_grasps": 2,
+                       "grasps": 17, "trials": 8}
+                   for m, (cov, pct, sim, lift) in OURS.items()},
+        "per_part": parts,
+        "figure6": {"privacy_coverage": [], "robustness_coverage": []},
+        "calibration": {"trials": 16, "positives": 12, "brier": 0.1875, "roc_auc": 0.5, "bins": bins},
+        "figures": {"figure6_privacy": "figure6_privacy.png",
+                    "figure6_robustness": "figure6_robustness.png",
+                    "calibration": "calibration.png",
+                    "figure7": [{"part": "alpha_part", "file": "figure7_alpha_part.png"},
+                                {"part": "beta_part", "file": "figure7_beta_part.png"}]},
+        "findings": {"delete_collides": {"claim": "deleting lets planned grasps collide",
+                                         "holds": True, "reason": "12.5 % collide (paper: 6.9 %)."},
+                     "hull_covers_more_than_bbox": {"claim": "hull keeps more coverage than bbox",
+                                                    "holds": False, "reason": "0.688 against 0.562."}},
+    }
+
+
+TIMINGS = {"format": "ppgp.timings/1",
+           "per_part": [{"name": "alpha_part", "methods": {"hull": {"mask": 0.5, "audit": 1.25, "plan": 3.0,
+                                                                   "executable": 2.0, "simulate": 10.0}}}]}
+
+
+@pytest.fixture(scope="module")
+def figure(tmp_path_factory):
+    """A real calibration PNG, copied into report folders as the one rendered figure."""
+    path = tmp_path_factory.mktemp("fig") / "calibration.png"
+    reliability_png(_metrics()["calibration"], path, dpi=30)
+    return path
+
+
+def _report(folder, figure, timings=None):
+    folder.mkdir()
+    shutil.copy(figure, folder / "calibration.png")
+    write_report(folder, _metrics(), timings)
+    return folder
+
+
+def _rows(path) -> list[dict[str, str]]:
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+class _Links(HTMLParser):
+    def __init__(self):
+        super().__init__()
+        self.targets: list[str] = []
+        self.tags: set[str] = set()
+
+    def handle_starttag(self, tag, attrs):
+        self.tags.add(tag)
+        self.targets += [value for name, value in attrs if name in ("href", "src")]
+
+
+def test_html_references_only_files_in_the_folder(tmp_path, figure):
+    folder = _report(tmp_path / "report", figure)
+    text = (folder / "index.html").read_text()
+    parser = _Links()
+    parser.feed(text)
+    assert parser.targets and all((folder / unquote(t)).is_file() for t in parser.targets)
+    assert "calibration.png" in parser.targets  # the figure that exists is shown ...
+    assert "figure7_alpha_part.png" not in parser.targets  # ... the ones not rendered are not
+    assert {"table1.csv", "per_part.csv", "calibration.csv", "coverage_poses.csv", "summary.md"} <= set(parser.targets)
+    assert "timings.csv" not in parser.targets and not (folder / "timings.csv").exists()
+    assert "http://" not in text and "https://" not in text and "script" not in parser.tags
+    assert "deleting lets planned grasps collide: holds." in text
+    assert "hull keeps more coverage than bbox: does not hold." in text
+
+
+def test_csv_tables_carry_the_numbers(tmp_path, figure):
+    folder = _report(tmp_path / "report", figure)
+    table1 = {row["method"]: row for row in _rows(folder / "table1.csv")}
+    assert list(table1) == list(METHODS)
+    assert table1["hull"]["mean_coverage"] == "0.687500"
+    assert table1["delete"]["pct_collision_true"] == "12.500000"
+    assert table1["delete"]["paper_pct_collision_true"] == "6.900000"
+    assert table1["hull"]["paper_similarity"] == "3.220000"
+    assert table1["unmasked"]["similarity"] == "" and table1["unmasked"]["paper_mean_coverage"] == ""
+    assert table1["bbox"]["trials"] == "8"
+
+    per_part = _rows(folder / "per_part.csv")
+    assert [(r["name"], r["method"]) for r in per_part] == [
+        (p, m) for p in ("alpha_part", "beta_part") for m in METHODS]
+    beta_delete = per_part[5]
+    assert float(beta_delete["coverage_top_pose"]) == pytest.approx(0.5 + 0.125 - 0.0625)
+    assert float(beta_delete["pct_collision_true"]) == pytest.approx(100 / 9, abs=1e-6)
+    assert beta_delete["outcomes.approach_collision_part"] == "1" and beta_delete["outcomes.dropped"] == "0"
+    assert beta_delete["distortion.chamfer_mm"] == "0.250000" and beta_delete["distortion.volume_ratio"] == ""
+    assert per_part[0]["outcomes.approach_collision_part"] == "0"  # absent outcome: 0 trials
+    assert per_part[0]["gamma"] == "0.125000" and per_part[0]["faces"] == "2000"
+
+    poses = _rows(folder / "coverage_poses.csv")
+    assert len(poses) == 2 * 4 * 2
+    assert poses[3] == {"name": "alpha_part", "method": "delete", "pose_id": "1", "probability": "0.250000",
+                        "grasps": "8", "executable": "101", "coverage": "0.615000"}
+
+    bins = _rows(folder / "calibration.csv")
+    assert [b["count"] for b in bins] == ["0"] * 8 + ["8", "8"]
+    assert bins[0]["mean_p_f"] == "" and bins[9]["mean_p_f"] == "0.950000" and bins[9]["hi"] == "1.000000"
+
+
+def test_summary_puts_the_paper_beside_ours(tmp_path, figure):
+    folder = _report(tmp_path / "report", figure)
+    lines = (folder / "summary.md").read_text().splitlines()
+
+    def row(name: str) -> list[str]:
+        line = next(line for line in lines if line.startswith(f"| {name} |"))
+        return [cell.strip() for cell in line.strip("|").split("|")]
+
+    # method, alpha ours, alpha paper, % collision ours, paper, similarity ours, paper, ...
+    assert row("Mesh deletion")[:7] == ["Mesh deletion", "0.812", "0.79", "12.5", "6.9", "0.875", "1.05"]
+    assert row("Bounding box")[:7] == ["Bounding box", "0.562", "0.70", "0.0", "0.0", "0.625", "2.60"]
+    assert row("Convex hull")[:7] == ["Convex hull", "0.688", "0.74", "0.0", "0.0", "0.750", "3.22"]
+    assert row("Unmasked (baseline)")[:7] == ["Unmasked (baseline)", "0.938", "n/a", "0.0", "n/a", "n/a", "n/a"]
+    text = "\n".join(lines)
+    assert "![" in text and "(calibration.png)" in text and "figure6_privacy.png" not in text
+    assert "- deleting lets planned grasps collide: holds. 12.5 % collide (paper: 6.9 %)." in lines
+    assert "Brier score 0.1875" in text
+
+
+def test_same_metrics_same_bytes_and_timings_only_when_given(tmp_path, figure):
+    first = _report(tmp_path / "a", figure)
+    second = _report(tmp_path / "b", figure)
+    names = sorted(p.name for p in first.iterdir())
+    assert names == sorted(p.name for p in second.iterdir())
+    assert all((first / n).read_bytes() == (second / n).read_bytes() for n in names)
+    assert not [n for n in names if n.endswith(".tmp")]
+
+    timed = _report(tmp_path / "timed", figure, TIMINGS)
+    assert _rows(timed / "timings.csv") == [{"name": "alpha_part", "method": "hull", "mask": "0.500000",
+                                             "audit": "1.250000", "plan": "3.000000",
+                                             "executable": "2.000000", "simulate": "10.000000"}]
+    assert "timings.csv" in (timed / "index.html").read_text()
+    assert (timed / "table1.csv").read_bytes() == (first / "table1.csv").read_bytes()
