@@ -309,6 +309,7 @@ def _grasp_records(pose, chosen: np.ndarray, contacts: np.ndarray, normals: np.n
     return [
         {
             "id": rank,
+            "candidate": int(i),
             "center": centers[rank],
             "axis": axes[rank],
             "width": widths[rank],

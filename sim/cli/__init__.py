@@ -8,6 +8,7 @@ from sim.cli import (  # noqa: F401  (registration)
     audit_cmd,
     demo_cmd,
     drop_cmd,
+    evaluate_cmd,
     grippers_cmd,
     label_cmd,
     mask_cmd,

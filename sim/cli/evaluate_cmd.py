@@ -1,0 +1,67 @@
+"""``ppgp evaluate``: a campaign (or one part) through the whole chain, into a report folder."""
+
+from __future__ import annotations
+
+import click
+
+from sim.cli.app import main, say
+from sim.cli.progress import progress_bar
+from sim.evaluation.campaign import UNITS, one_part_campaign, read_campaign
+from sim.evaluation.evaluate import RunOptions, evaluate
+from sim.simulate import WorkerCrashed
+
+
+@main.command("evaluate")
+@click.argument("campaign_file", metavar="[CAMPAIGN.toml]", required=False,
+                type=click.Path(dir_okay=False))
+@click.option("--part", default=None, metavar="PART",
+              help="One part instead of a campaign: a mesh file or builtin:NAME.")
+@click.option("--units", type=click.Choice(UNITS), default="auto", show_default=True,
+              help="Length unit of --part.")
+@click.option("--labels", multiple=True, metavar="LABELS.json",
+              help="With --part: its label file(s); repeat for a nested sequence.")
+@click.option("--n", type=click.IntRange(min=1), default=None,
+              help="Grasps planned per stable pose  [default: the campaign's, else 1000].")
+@click.option("--sim-grasps", type=click.IntRange(min=1), default=None,
+              help="Top grasps of the top pose simulated per method  [default: the "
+                   "campaign's, else 20].")
+@click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True,
+              help="Processes for planning and simulation (results do not depend on it).")
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
+@click.option("--cache", "cache_dir", type=click.Path(file_okay=False), default=None,
+              help="Folder caching convex decompositions  [default: $PPGP_CACHE, else "
+                   "~/.cache/ppgp].")
+@click.option("-o", "--output", type=click.Path(file_okay=False), required=True,
+              help="Report folder (resumed if it holds an earlier run of the same campaign).")
+def evaluate_command(campaign_file, part, units, labels, n, sim_grasps, workers, seed,
+                     cache_dir, output):
+    """Evaluate masking on parts: plan on each masked package, measure coverage against the
+    true part's executable grasps, collisions with the true mesh and lift success in
+    simulation, and write Table I, Figures 6-7, calibration and a report to OUTPUT.
+
+    Give a campaign file (README: Campaigns) or --part with --labels. A rerun into the same
+    folder reuses what is done and resumes the trial logs.
+    """
+    if (campaign_file is None) == (part is None):
+        raise click.UsageError("give either CAMPAIGN.toml or --part PART --labels L...")
+    if campaign_file is not None and labels:
+        raise click.UsageError("--labels goes with --part; a campaign lists its own labels")
+    campaign = (read_campaign(campaign_file) if campaign_file is not None
+                else one_part_campaign(part, units, list(labels)))
+    campaign = campaign.with_overrides(n=n, sim_grasps=sim_grasps)
+    with progress_bar("trials", "trial") as progress:
+        options = RunOptions(seed=seed, workers=workers, cache_dir=cache_dir, say=say,
+                             progress=progress)
+        try:
+            metrics = evaluate(campaign, output, options)
+        except WorkerCrashed as err:
+            raise click.ClickException(f"{err}; rerun the same command to resume") from None
+    for method, row in metrics["table1"].items():
+        say(f"{method:8s} mean alpha {_show(row['mean_coverage'])}, "
+            f"% collision true {_show(row['pct_collision_true'], 1)}, "
+            f"lift {_show(row['lift_success'])}, similarity {_show(row['similarity'])}")
+    say(f"report: {output}/index.html")
+
+
+def _show(value, digits: int = 3) -> str:
+    return "-" if value is None else f"{value:.{digits}f}"

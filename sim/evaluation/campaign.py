@@ -1,0 +1,229 @@
+"""Campaign files: which parts, labels, methods and parameters an evaluation runs.
+
+A campaign is a TOML file (``ppgp evaluate CAMPAIGN.toml``)::
+
+    name = "shared12"                 # optional; default: the file's stem
+
+    [defaults]                        # optional; every key optional
+    methods = ["delete", "bbox", "hull"]
+    gripper = "franka_hand"           # a preset name or a gripper JSON file
+    n = 1000                          # grasps planned per stable pose
+    sim_grasps = 20                   # top-P_F grasps of the top pose simulated per method
+    tau = 0.01                        # robustness threshold
+    min_prob = 0.01                   # stable poses planned and reported
+    executable_sample = 5000          # grasps in the sample of the executable set E per pose
+    shake = false                     # the shake tier of every trial
+    density = 1200.0                  # kg/m^3 of the true part body
+
+    [[part]]
+    name = "gello_franka_l6"          # unique; names the part's folder in the report
+    file = "../../shared/parts/gello_franka_l6.stl"   # or "builtin:NAME"
+    units = "auto"                    # auto|m|cm|mm|in (default auto)
+    labels = ["labels/gello_franka_l6.labels.json"]   # one or more; more = nested sequence
+
+Paths are relative to the campaign file's folder. A part with several label files is a nested
+study (paper Fig. 6): its Table I entry uses the first (smallest) label, and it gets the
+privacy-coverage and robustness-coverage curves. ``--n``, ``--sim-grasps`` and the other
+command-line options override ``[defaults]``.
+
+:func:`one_part_campaign` is the same for ``ppgp evaluate --part PART --labels L...``.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import tomllib
+from dataclasses import dataclass, fields, replace
+from pathlib import Path
+from typing import Any
+
+from planner.errors import PpgpError
+from planner.owner.masking import METHODS
+
+UNITS = ("auto", "m", "cm", "mm", "in")
+_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
+
+
+@dataclass(frozen=True)
+class PartEntry:
+    """One part of a campaign: ``name``, ``file`` (a path or ``builtin:NAME``, as written),
+    ``units``, ``labels`` (label files as written, nested when more than one); ``path`` and
+    ``label_paths``: the same resolved against the campaign file's folder (what is opened;
+    reports record the written forms, so they do not depend on where the checkout is)."""
+
+    name: str
+    file: str
+    units: str
+    labels: tuple[str, ...]
+    path: str
+    label_paths: tuple[str, ...]
+
+    @property
+    def nested(self) -> bool:
+        return len(self.labels) > 1
+
+
+@dataclass(frozen=True)
+class Settings:
+    """The evaluation parameters (``[defaults]``; see the module docstring)."""
+
+    methods: tuple[str, ...] = METHODS
+    gripper: str = "franka_hand"
+    n: int = 1000
+    sim_grasps: int = 20
+    tau: float = 0.01
+    min_prob: float = 0.01
+    executable_sample: int = 5000
+    shake: bool = False
+    density: float = 1200.0
+
+    def __post_init__(self) -> None:
+        def bad(key: str, why: str):
+            raise PpgpError(f"campaign [defaults] {key} = {getattr(self, key)!r}: {why}")
+
+        if (not self.methods or len(set(self.methods)) != len(self.methods)
+                or any(m not in METHODS for m in self.methods)):
+            bad("methods", f"give a list of distinct methods out of {', '.join(METHODS)}")
+        if not isinstance(self.gripper, str) or not self.gripper:
+            bad("gripper", "give a gripper preset name (see 'ppgp grippers') or a JSON file")
+        for key in ("n", "sim_grasps", "executable_sample"):
+            value = getattr(self, key)
+            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+                bad(key, "give an integer >= 1")
+        for key, low, high in (("tau", 0.0, 1.0), ("min_prob", 0.0, 0.999999)):
+            value = getattr(self, key)
+            if not _real(value) or not low <= value <= high:
+                bad(key, f"give a number in [{low:g}, {high:g}]")
+        if not isinstance(self.shake, bool):
+            bad("shake", "give true or false")
+        if not _real(self.density) or self.density <= 0:
+            bad("density", "give a density in kg/m^3, > 0")
+
+    def to_dict(self) -> dict:
+        return {f.name: (list(v) if isinstance(v := getattr(self, f.name), tuple) else v)
+                for f in fields(self)}
+
+
+@dataclass(frozen=True)
+class Campaign:
+    """A parsed campaign: ``name``, ``settings`` (:class:`Settings`), ``parts`` (tuple of
+    :class:`PartEntry`), ``source`` (the campaign file, or None for the one-part form)."""
+
+    name: str
+    settings: Settings
+    parts: tuple[PartEntry, ...]
+    source: str | None = None
+
+    def with_overrides(self, **overrides: Any) -> Campaign:
+        """The campaign with some settings replaced (None values are ignored)."""
+        given = {k: v for k, v in overrides.items() if v is not None}
+        if "methods" in given:
+            given["methods"] = tuple(given["methods"])
+        return replace(self, settings=replace(self.settings, **given)) if given else self
+
+
+def _real(value: Any) -> bool:
+    return (isinstance(value, (int, float)) and not isinstance(value, bool)
+            and math.isfinite(value))
+
+
+def _resolve(base: Path, value: str) -> str:
+    return value if value.startswith("builtin:") else str((base / value).resolve())
+
+
+def _check_name(name: Any, where: str) -> str:
+    if not isinstance(name, str) or not _NAME.match(name):
+        raise PpgpError(f"{where}: name {name!r} must be 1-64 letters, digits, '_', '-' or '.' "
+                        "(it names the part's report folder)")
+    return name
+
+
+def _part_entry(raw: Any, index: int, base: Path) -> PartEntry:
+    where = f"campaign [[part]] #{index + 1}"
+    if not isinstance(raw, dict):
+        raise PpgpError(f"{where}: must be a table with name, file, units and labels")
+    unknown = sorted(set(raw) - {"name", "file", "units", "labels"})
+    if unknown:
+        raise PpgpError(f"{where}: unknown key {unknown[0]!r}: a part has name, file, units, "
+                        "labels")
+    name = _check_name(raw.get("name"), where)
+    file = raw.get("file")
+    if not isinstance(file, str) or not file:
+        raise PpgpError(f"{where} ({name}): file must be a mesh path or builtin:NAME")
+    units = raw.get("units", "auto")
+    if units not in UNITS:
+        raise PpgpError(f"{where} ({name}): units {units!r}: use one of {', '.join(UNITS)}")
+    labels = raw.get("labels")
+    if (not isinstance(labels, list) or not labels
+            or not all(isinstance(x, str) and x for x in labels)):
+        raise PpgpError(f"{where} ({name}): labels must be a list of one or more label files "
+                        "(made by 'ppgp label')")
+    return _entry(name, file, units, labels, base)
+
+
+def _entry(name: str, file: str, units: str, labels, base: Path) -> PartEntry:
+    return PartEntry(name, file, units, tuple(labels), _resolve(base, file),
+                     tuple(str((base / x).resolve()) for x in labels))
+
+
+def _settings(raw: Any) -> Settings:
+    if raw is None:
+        return Settings()
+    if not isinstance(raw, dict):
+        raise PpgpError("campaign [defaults] must be a table")
+    known = {f.name for f in fields(Settings)}
+    unknown = sorted(set(raw) - known)
+    if unknown:
+        raise PpgpError(f"campaign [defaults]: unknown key {unknown[0]!r}; known: "
+                        f"{', '.join(sorted(known))}")
+    values = dict(raw)
+    if "methods" in values:
+        if not isinstance(values["methods"], list):
+            raise PpgpError("campaign [defaults] methods must be a list, e.g. "
+                            '["delete", "bbox", "hull"]')
+        values["methods"] = tuple(values["methods"])
+    if isinstance(values.get("density"), int) and not isinstance(values["density"], bool):
+        values["density"] = float(values["density"])
+    return Settings(**values)
+
+
+def read_campaign(path: str | Path) -> Campaign:
+    """Parse and check a campaign file (PpgpError naming the mistake on any problem)."""
+    path = Path(path)
+    try:
+        raw = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise PpgpError(f"campaign file {path} does not exist") from None
+    except (OSError, UnicodeDecodeError) as error:
+        raise PpgpError(f"cannot read campaign file {path}: {error}") from None
+    except tomllib.TOMLDecodeError as error:
+        raise PpgpError(f"campaign file {path} is not valid TOML: {error}") from None
+    unknown = sorted(set(raw) - {"name", "defaults", "part"})
+    if unknown:
+        raise PpgpError(f"campaign file {path}: unknown key {unknown[0]!r}; a campaign has "
+                        "name, [defaults] and [[part]] tables")
+    name = _check_name(raw.get("name", path.stem), f"campaign file {path}")
+    parts_raw = raw.get("part")
+    if not isinstance(parts_raw, list) or not parts_raw:
+        raise PpgpError(f"campaign file {path} lists no part: add [[part]] tables with name, "
+                        "file, units and labels")
+    base = path.resolve().parent
+    parts = tuple(_part_entry(entry, i, base) for i, entry in enumerate(parts_raw))
+    names = [p.name for p in parts]
+    duplicate = next((n for n in names if names.count(n) > 1), None)
+    if duplicate:
+        raise PpgpError(f"campaign file {path}: two parts are named {duplicate!r}; names must "
+                        "be unique")
+    return Campaign(name, _settings(raw.get("defaults")), parts, str(path))
+
+
+def one_part_campaign(part: str, units: str, labels: list[str] | tuple[str, ...]) -> Campaign:
+    """The campaign of ``ppgp evaluate --part PART --units U --labels L...``: one part named
+    after its file (or built-in), default settings."""
+    if not labels:
+        raise PpgpError("--part needs --labels: one or more label files made by 'ppgp label'")
+    stem = part.split(":", 1)[1] if part.startswith("builtin:") else Path(part).stem
+    name = re.sub(r"[^A-Za-z0-9_.-]", "_", stem)[:64] or "part"
+    entry = _entry(_check_name(name, "--part"), part, units, labels, Path.cwd())
+    return Campaign(name, Settings(), (entry,), None)

@@ -1,0 +1,392 @@
+"""``ppgp evaluate``: a campaign of parts through the whole chain, measured (paper Section VI).
+
+Per part (:func:`evaluate_part`), on the owner's side with the TRUE part at hand:
+
+1. Load the part and its label files (nested labels are checked to be nested), compute the
+   stable poses; the top pose is the most probable one (the paper's experiments use it).
+2. The unmasked package (empty label: the true mesh, every face public) and the executable set
+   sample E on it (:mod:`sim.evaluation.executable`: Algorithm 1 at tau = 0 with
+   ``executable_sample`` grasps per pose and its own seed).
+3. For the unmasked baseline and each method (first label): mask, build the upload package,
+   audit it (similarity, distortion), plan on the PACKAGE only (:func:`plan_grasps`, the
+   service side), then measure against the truth: coverage alpha(Gamma, E at tau) per pose,
+   the planned grasps of the top pose that collide with the exact true mesh (python-fcl,
+   :mod:`sim.true_collision`), and the top ``sim_grasps`` grasps of the top pose simulated on
+   the true part (:func:`sim.simulate.simulate`).
+4. A nested part (several labels) also gets Figure 6: hull-masked plans for each label
+   (alpha against gamma, the unmasked plan at gamma = 0), and the robustness curve of the
+   first label's hull mask (alpha(Gamma_tau, E at tau = 0) for tau = 0, 0.05, ..., 1, each
+   plan derived exactly from one tau = 0 plan, :func:`~sim.evaluation.executable.plan_at_tau`).
+
+Files under ``report/work/<part>/``: ``<method>.ppgp`` (the upload package),
+``<method>.grasps.json`` (the plan), ``<method>.trials.jsonl`` (the trial log), and the
+stage results of :mod:`sim.evaluation.stages` (``executable.json``, ``<method>.audit.json``,
+``<method>.measure.json``, ...). A rerun into the same folder reuses every stage whose inputs
+are unchanged and resumes trial logs, so an interrupted campaign continues where it stopped.
+
+:func:`evaluate` runs the parts in campaign order and writes ``metrics.json``
+(``ppgp.metrics/1``, README), ``timings.json`` (``ppgp.timings/1``, the only file that differs
+between runs), the figures and the report (:mod:`sim.evaluation.report`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from grippers import ParallelJawGripper, load_gripper
+from planner.coverage import mesh_diameter
+from planner.jsonio import write_json_atomic
+from planner.owner.audit import audit_package
+from planner.owner.labels import Labels, check_nested, read_labels
+from planner.owner.masking import mask_part
+from planner.owner.part import Part, load_part
+from planner.owner.stable_poses import compute_stable_poses
+from planner.owner.upload import build_package
+from planner.package import UploadPackage, package_sha256, read_package, write_package
+from planner.roles import ROLE_PUBLIC
+from planner.service.plan import PlanParams, plan_grasps
+from sim.evaluation.campaign import Campaign, PartEntry, Settings
+from sim.evaluation.executable import (
+    GraspArrays,
+    at_tau,
+    coverage_against,
+    e_seed,
+    plan_at_tau,
+    pose_arrays,
+)
+from sim.evaluation.stages import StageStore
+from sim.evaluation.figures import (
+    GraspView,
+    grasp_views_png,
+    privacy_coverage_png,
+    reliability_png,
+    robustness_coverage_png,
+)
+from sim.evaluation.metrics import PAPER_TABLE1, calibration, findings, method_summary, table1
+from sim.evaluation.report import write_report
+from sim.simulate import read_grasps, simulate, summary_of
+from sim.true_collision import TrueCollision
+
+METRICS_FORMAT = "ppgp.metrics/1"
+TIMINGS_FORMAT = "ppgp.timings/1"
+UNMASKED = "unmasked"
+"""The baseline's method name: planned on the true part (an empty label)."""
+TAUS = tuple(round(0.05 * k, 2) for k in range(21))
+"""Robustness thresholds of the robustness-coverage curve (paper Fig. 6)."""
+FIGURE7_GRASPS = 50
+MAX_FACES = 1_000_000
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """How to run (not what to measure): ``seed``, ``workers`` (processes for planning and
+    simulation), ``cache_dir`` (coacd cache, None: the default), ``say`` (messages),
+    ``progress`` (callback(done, total) of trials, for a progress bar)."""
+
+    seed: int = 0
+    workers: int = 1
+    cache_dir: str | None = None
+    say: Callable[[str], None] = lambda message: None
+    progress: Callable[[int, int], None] | None = None
+
+
+@dataclass
+class PartRun:
+    """What :func:`evaluate_part` returns: the part's ``metrics`` (its ``per_part`` entry),
+    ``seconds`` per method and stage, ``trials`` (p_f, success) pairs of every simulated
+    trial, the ``figure6`` series (or None) and the ``figure7`` views (or None)."""
+
+    metrics: dict
+    seconds: dict
+    trials: list
+    figure6: dict | None
+    figure7: tuple | None
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+def _load(entry: PartEntry) -> tuple[Part, list[Labels]]:
+    part = load_part(entry.path, units=entry.units, max_faces=MAX_FACES)
+    labels = [read_labels(path, part) for path in entry.label_paths]
+    if len(labels) > 1:
+        check_nested(labels, list(entry.labels))
+    return part, labels
+
+
+def _plan(folder: Path, name: str, package: UploadPackage, gripper: ParallelJawGripper,
+          params: PlanParams, workers: int) -> tuple[dict, Path, float]:
+    """The plan of ``package`` in ``folder/name.grasps.json``, reused when that file holds a
+    plan of the same package, gripper and parameters. Returns (document, path, seconds)."""
+    path = folder / f"{name}.grasps.json"
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+        if (doc.get("package_sha256") == package_sha256(package)
+                and doc.get("parameters") == json.loads(json.dumps(params.to_dict()))
+                and doc.get("gripper") == gripper.to_dict()):
+            return doc, path, 0.0
+    except (OSError, ValueError, AttributeError):
+        pass
+    start = time.perf_counter()
+    doc = plan_grasps(package, gripper, params, workers=workers)
+    write_json_atomic(path, doc)
+    return json.loads(path.read_text(encoding="utf-8")), path, time.perf_counter() - start
+
+
+def _top_pose_grasps(doc: dict, pose_id: int) -> list[dict]:
+    return next((p["grasps"] for p in doc["poses"] if p["pose_id"] == pose_id), [])
+
+
+# --------------------------------------------------------------------------- one part
+
+
+class _PartEvaluation:
+    """The measurements of one part (the steps of the module docstring)."""
+
+    def __init__(self, entry: PartEntry, settings: Settings, folder: Path,
+                 gripper: ParallelJawGripper, options: RunOptions) -> None:
+        self.entry, self.settings, self.folder = entry, settings, folder
+        self.gripper, self.options = gripper, options
+        self.store = StageStore(folder)
+        self.part, self.labels = _load(entry)
+        self.poses = compute_stable_poses(self.part.mesh, center_mass=[0.0, 0.0, 0.0])
+        self.top_pose = 0
+        self.lam = 1.0 / mesh_diameter(self.part.mesh.vertices)
+        self.seconds: dict[str, dict[str, float]] = {}
+        self.trials: list[tuple[float, bool]] = []
+        self.stability: list[float] = []
+        """|alpha(E) - alpha(first half of E)| of every method and pose."""
+        self.executable = self._executable_set()
+
+    def say(self, message: str) -> None:
+        self.options.say(f"{self.entry.name}: {message}")
+
+    def params(self, **changes) -> PlanParams:
+        s = self.settings
+        base = PlanParams(n=s.n, tau=s.tau, min_prob=s.min_prob, seed=self.options.seed)
+        return dataclasses.replace(base, **changes)
+
+    def package(self, method: str, labels: Labels | None) -> UploadPackage:
+        private = (labels.private if labels is not None
+                   else np.zeros(len(self.part.mesh.faces), dtype=bool))
+        masked = mask_part(self.part, private, "delete" if labels is None else method)
+        return build_package(self.part, masked, self.poses, self.settings.min_prob)
+
+    def _executable_set(self) -> dict[int, GraspArrays]:
+        package = self.package(UNMASKED, None)
+        params = self.params(n=self.settings.executable_sample, tau=0.0,
+                             seed=e_seed(self.options.seed))
+        inputs = {"package": package_sha256(package), "gripper": self.gripper.to_dict(),
+                  "parameters": params.to_dict()}
+        self.say(f"executable set sample (up to {params.n} grasps per pose, tau = 0)")
+
+        def compute():
+            doc = plan_grasps(package, self.gripper, params, workers=self.options.workers)
+            return {str(k): v.to_dict() for k, v in pose_arrays(doc).items()}
+
+        result = self.store.run("executable", inputs, compute)
+        self.seconds.setdefault(UNMASKED, {})["executable"] = self.store.seconds["executable"]
+        return {int(k): GraspArrays.from_dict(v) for k, v in result.items()}
+
+    # ----------------------------------------------------------------- one method
+
+    def method(self, method: str, labels: Labels | None, simulate_grasps: bool = True) -> dict:
+        """The per-method metrics (``per_part[i].methods[method]`` of metrics.json)."""
+        seconds = self.seconds.setdefault(method, {})
+        start = time.perf_counter()
+        package = self.package(method, labels)
+        seconds["mask"] = time.perf_counter() - start
+        write_package(self.folder / f"{method}.ppgp", package)
+        audit = None
+        if labels is not None:
+            audit = self.store.run(
+                f"{method}.audit", {"package": package_sha256(package), "seed": 0},
+                lambda: audit_package(package, self.part, labels.private))
+            seconds["audit"] = self.store.seconds[f"{method}.audit"]
+        doc, path, seconds["plan"] = _plan(self.folder, method, package, self.gripper,
+                                           self.params(), self.options.workers)
+        planned = pose_arrays(doc)
+        poses = []
+        for pose in doc["poses"]:
+            e = at_tau(self.executable.get(pose["pose_id"], _empty()), self.settings.tau)
+            c = coverage_against(planned[pose["pose_id"]], e, self.lam)
+            poses.append({"pose_id": pose["pose_id"], "probability": pose["probability"], **c})
+        top = _top_pose_grasps(doc, self.top_pose)
+        collide = self._collides_true(doc, top)
+        rows = []
+        if simulate_grasps:
+            start = time.perf_counter()
+            rows = self._simulate(method, path)
+            seconds["simulate"] = time.perf_counter() - start
+        self.stability.extend(abs(p["coverage"] - p["coverage_half_sample"]) for p in poses)
+        return method_summary(
+            grasps=len(top), collision_true=int(collide.sum()),
+            coverage_top_pose=next((p["coverage"] for p in poses
+                                    if p["pose_id"] == self.top_pose), None),
+            coverage_poses=poses, trials=summary_of(rows), audit=audit,
+            package_faces=None if labels is None else len(package.faces))
+
+    def _collides_true(self, doc: dict, grasps: list[dict]) -> np.ndarray:
+        checker = TrueCollision.for_part(self.part, self.gripper,
+                                         doc["parameters"]["backoff"],
+                                         doc["parameters"]["clearance"])
+        frames = np.array([g["T_part_gripper"] for g in grasps], dtype=float).reshape(-1, 4, 4)
+        widths = np.array([g["width"] for g in grasps], dtype=float)
+        return checker.collides(frames, widths)
+
+    def _simulate(self, method: str, grasps_path: Path) -> list[dict]:
+        grasps = read_grasps(grasps_path)
+        top = dataclasses.replace(grasps, poses=tuple(
+            p for p in grasps.poses if p["pose_id"] == self.top_pose))
+        run = simulate(self.part, top, self.folder / f"{method}.trials.jsonl",
+                       max_grasps=self.settings.sim_grasps, shake=self.settings.shake,
+                       workers=self.options.workers, seed=self.options.seed,
+                       cache_dir=self.options.cache_dir, density=self.settings.density,
+                       progress=self.options.progress)
+        self.trials.extend((float(r["p_f"]), r["outcome"] == "success") for r in run.rows
+                           if r["outcome"] != "sim_error")
+        return run.rows
+
+    # ----------------------------------------------------------------- Figure 6
+
+    def figure6(self, baseline: dict) -> dict:
+        """The privacy-coverage and robustness-coverage series of a nested part (hull)."""
+        privacy = [{"gamma": 0.0, "coverage": baseline["coverage_top_pose"]}]
+        for k, labels in enumerate(self.labels):
+            package = self.package("hull", labels)
+            doc, _, _ = _plan(self.folder, f"nested-{k + 1}.hull", package, self.gripper,
+                              self.params(), self.options.workers)
+            e = at_tau(self.executable.get(self.top_pose, _empty()), self.settings.tau)
+            c = coverage_against(pose_arrays(doc).get(self.top_pose, _empty()), e, self.lam)
+            privacy.append({"gamma": labels.gamma, "coverage": c["coverage"]})
+        package = self.package("hull", self.labels[0])
+        doc, _, _ = _plan(self.folder, "tau0.hull", package, self.gripper,
+                          self.params(tau=0.0, n=self.settings.executable_sample),
+                          self.options.workers)
+        swept = pose_arrays(doc).get(self.top_pose, _empty())
+        e0 = self.executable.get(self.top_pose, _empty())
+        robustness = []
+        for tau in TAUS:
+            gamma_tau, exact = plan_at_tau(swept, tau, self.settings.n)
+            robustness.append({"tau": tau, "coverage":
+                               coverage_against(gamma_tau, e0, self.lam)["coverage"],
+                               "exact": exact})
+        return {"privacy_coverage": {"part": self.entry.name, "method": "hull",
+                                     "points": privacy},
+                "robustness_coverage": {"part": self.entry.name, "method": "hull",
+                                        "points": robustness}}
+
+    def figure7(self, method: str, coverage: float | None) -> tuple[GraspView, GraspView]:
+        """Figure 7 panels, in the top pose on its table: the true part (private faces blue)
+        with the top grasps of the unmasked plan, beside the ``method`` package (mask surface
+        blue) with the top grasps planned on it."""
+        unmasked = json.loads((self.folder / f"{UNMASKED}.grasps.json").read_text())
+        planned = json.loads((self.folder / f"{method}.grasps.json").read_text())
+        package = read_package(self.folder / f"{method}.ppgp")
+        T = next(p["T_table_part"] for p in planned["poses"] if p["pose_id"] == self.top_pose)
+        alpha = "-" if coverage is None else f"{coverage:.2f}"
+        left = GraspView.from_grasps(
+            self.part.mesh.vertices, self.part.mesh.faces, self.labels[0].private,
+            _top_pose_grasps(unmasked, self.top_pose)[:FIGURE7_GRASPS], "original")
+        right = GraspView.from_grasps(
+            package.vertices, package.faces, package.roles != ROLE_PUBLIC,
+            _top_pose_grasps(planned, self.top_pose)[:FIGURE7_GRASPS],
+            f"{method}, alpha = {alpha}")
+        return left.transformed(T), right.transformed(T)
+
+
+def _empty() -> GraspArrays:
+    return GraspArrays(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros(0, np.int64),
+                       True)
+
+
+def evaluate_part(entry: PartEntry, settings: Settings, folder: Path,
+                  gripper: ParallelJawGripper, options: RunOptions) -> PartRun:
+    """Every measurement of one campaign part (module docstring), into ``folder``."""
+    run = _PartEvaluation(entry, settings, folder, gripper, options)
+    methods = {}
+    run.say("unmasked baseline")
+    methods[UNMASKED] = run.method(UNMASKED, None)
+    for method in settings.methods:
+        run.say(f"{method} (gamma = {run.labels[0].gamma:.3f})")
+        methods[method] = run.method(method, run.labels[0])
+    metrics = {
+        "name": entry.name, "file": entry.file, "units": run.part.units,
+        "gamma": run.labels[0].gamma, "faces": len(run.part.mesh.faces),
+        "top_pose": run.top_pose,
+        "executable_sample_stability": max(run.stability, default=0.0),
+        "methods": methods,
+    }
+    figure6 = None
+    if entry.nested:
+        run.say(f"nested study: {len(run.labels)} labels, tau sweep")
+        figure6 = run.figure6(methods[UNMASKED])
+    shown = "hull" if "hull" in settings.methods else settings.methods[-1]
+    return PartRun(metrics, run.seconds, run.trials, figure6,
+                   run.figure7(shown, methods[shown]["coverage_top_pose"]))
+
+
+# --------------------------------------------------------------------------- the campaign
+
+
+def _campaign_record(campaign: Campaign, seed: int) -> dict:
+    s = campaign.settings
+    return {"name": campaign.name, "seed": seed, "n": s.n, "sim_grasps": s.sim_grasps,
+            "tau": s.tau, "min_prob": s.min_prob, "methods": list(s.methods),
+            "gripper": s.gripper, "executable_sample": s.executable_sample,
+            "shake": s.shake, "density": s.density, "parts": len(campaign.parts)}
+
+
+def evaluate(campaign: Campaign, folder: str | Path, options: RunOptions) -> dict:
+    """Run ``campaign`` into ``folder`` (module docstring); returns the metrics document."""
+    folder = Path(folder)
+    settings = campaign.settings
+    gripper = load_gripper(settings.gripper)
+    per_part, timings, trials = [], [], []
+    privacy, robustness, figure7 = [], [], []
+    for i, entry in enumerate(campaign.parts):
+        options.say(f"[{i + 1}/{len(campaign.parts)}] {entry.name} ({entry.file})")
+        run = evaluate_part(entry, settings, folder / "work" / entry.name, gripper, options)
+        per_part.append(run.metrics)
+        timings.append({"name": entry.name, "methods": run.seconds})
+        trials.extend(run.trials)
+        if run.figure6 is not None:
+            privacy.append(run.figure6["privacy_coverage"])
+            robustness.append(run.figure6["robustness_coverage"])
+        name = f"figure7_{entry.name}.png"
+        grasp_views_png(*run.figure7, folder / name, title=entry.name)
+        figure7.append({"part": entry.name, "file": name})
+    methods = [UNMASKED, *settings.methods]
+    table = table1(per_part, methods)
+    p_f = np.array([t[0] for t in trials], dtype=float)
+    success = np.array([t[1] for t in trials], dtype=bool)
+    figures = {"calibration": "calibration.png", "figure7": figure7}
+    metrics = {
+        "format": METRICS_FORMAT,
+        "campaign": _campaign_record(campaign, options.seed),
+        "paper_table1": PAPER_TABLE1,
+        "table1": table,
+        "findings": findings(table),
+        "per_part": per_part,
+        "figure6": {"privacy_coverage": privacy, "robustness_coverage": robustness},
+        "calibration": calibration(p_f, success),
+        "figures": figures,
+    }
+    reliability_png(metrics["calibration"], folder / "calibration.png")
+    if privacy:
+        privacy_coverage_png(privacy, folder / "figure6_privacy.png")
+        robustness_coverage_png(robustness, folder / "figure6_robustness.png")
+        figures.update(figure6_privacy="figure6_privacy.png",
+                       figure6_robustness="figure6_robustness.png")
+    timing_doc = {"format": TIMINGS_FORMAT, "per_part": timings}
+    write_json_atomic(folder / "metrics.json", metrics)
+    write_json_atomic(folder / "timings.json", timing_doc)
+    write_report(folder, json.loads((folder / "metrics.json").read_text()), timing_doc)
+    return metrics
