@@ -18,6 +18,7 @@ matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib import patheffects  # noqa: E402
 from matplotlib.cm import ScalarMappable  # noqa: E402
 from matplotlib.colors import Normalize  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
@@ -33,6 +34,8 @@ PRIVATE_RGB = (0.16, 0.38, 0.90)
 PUBLIC_RGB = (0.72, 0.72, 0.72)
 ZOOM = 1.35  # Figure 7: the cube of axis limits fills the panel (its corners may leave it)
 AMBIENT = 0.35  # Lambert shading: colour * (AMBIENT + (1 - AMBIENT) * max(0, n . light))
+
+_OUTLINE = patheffects.Stroke(linewidth=3.5, foreground="0.15")  # grasps stand out on grey
 
 __all__ = [
     "DPI", "FIGSIZE", "FIGURE7_SIZE", "GraspView", "P_F_CMAP", "grasp_views_png",
@@ -257,7 +260,8 @@ def grasp_views_png(left: GraspView, right: GraspView, path: str | os.PathLike,
                                              linewidths=0.3, zorder=1))
         order = np.argsort(view.p_f, kind="stable")
         ax.add_collection3d(Line3DCollection(view.segments()[order], colors=cmap(norm(view.p_f[order])),
-                                             linewidths=2.5, zorder=2))
+                                             linewidths=2.5, zorder=2,
+                                             path_effects=[_OUTLINE, patheffects.Normal()]))
         for setter, c in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), centre):
             setter(c - half, c + half)
         ax.set_box_aspect((1, 1, 1), zoom=ZOOM)
