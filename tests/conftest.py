@@ -34,3 +34,10 @@ def shared_path(name: str) -> Path:
 @pytest.fixture(scope="session")
 def shared_parts_dir() -> Path:
     return SHARED_PARTS
+
+
+@pytest.fixture(scope="session")
+def coacd_cache(tmp_path_factory) -> Path:
+    """One coacd cache for the whole session: each part is decomposed once, never into the
+    user's ~/.cache."""
+    return tmp_path_factory.mktemp("coacd-cache")

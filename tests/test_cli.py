@@ -95,20 +95,3 @@ def test_bad_options_give_one_line_and_exit_2(tmp_path, args, fragment):
 def test_unknown_builtin_part_is_one_line(tmp_path):
     assert_user_error(run_cli("poses", "builtin:nonesuch", "-o", tmp_path / "p.json"),
                       "nonesuch", "flange")
-
-
-def test_demo_runs_the_chain_on_the_default_part(tmp_path):
-    out = tmp_path / "demo"
-    result = run_cli("demo", "-o", out, "--n", "50")
-    assert result.exit_code == 0, result.stderr
-    poses = json.loads((out / "poses.json").read_text())
-    labels = json.loads((out / "labels.json").read_text())
-    assert poses["part"] == labels["part"] == DEFAULT_PART
-    assert f"builtin:{DEFAULT_PART}" in result.stdout and str(out) in result.stdout
-    for method in ("delete", "bbox", "hull"):
-        audit = json.loads((out / f"{method}.audit.json").read_text())
-        grasps = json.loads((out / f"{method}.grasps.json").read_text())
-        assert audit["leaked_private_vertices"] == 0
-        assert 0 < len(grasps["poses"][0]["grasps"]) <= 50
-        line = next(l for l in result.stdout.splitlines() if l.startswith(method))
-        assert f"{len(grasps['poses'][0]['grasps'])}" in line.split()

@@ -1,9 +1,12 @@
 """``ppgp demo``: the main job on a built-in part, into ``./ppgp-demo/``.
 
-The chain as far as it exists: load the part, find its stable poses, label its default secret
-feature, mask it with each method (delete, bbox, hull) into an upload package, audit each
-package against the true part, and plan grasps on each package. Simulation and the report join
-as they land. Every file the chain writes is the one the matching ``ppgp`` command writes.
+The whole chain, each file the one the matching ``ppgp`` command writes: the part's stable
+poses (``poses.json``); its default secret feature labelled (``labels.json``) and, for the
+privacy-coverage curve, a nested second label adding its other features
+(``labels-2.json``); then ``ppgp evaluate`` on those labels into ``report/``: every method
+(delete, bbox, hull) masked, audited and planned on its upload package, the plans measured on
+the true part (coverage, collisions with the true mesh) and simulated in PyBullet, with
+Table I, Figures 6-7, the calibration and ``report/index.html``.
 """
 
 from __future__ import annotations
@@ -13,60 +16,69 @@ from pathlib import Path
 
 import click
 
-from grippers import load_gripper
 from planner.jsonio import write_json_atomic
-from planner.owner.audit import audit_package
 from planner.owner.builtin import DEFAULT_PART, build_part
 from planner.owner.labels import labels_document, make_labels
-from planner.owner.masking import METHODS, mask_part
 from planner.owner.pose_file import poses_document
 from planner.owner.stable_poses import compute_stable_poses
-from planner.owner.upload import build_package
-from planner.package import write_package
-from planner.service.plan import PlanParams, plan_grasps
-from sim.cli.app import main
+from sim.cli.app import main, say
 from sim.cli.options import open_part
-from sim.cli.plan_cmd import gripper_option
+from sim.cli.progress import progress_bar
+from sim.evaluation.campaign import one_part_campaign
+from sim.evaluation.evaluate import RunOptions, evaluate
 
 
 @main.command("demo")
 @click.option("--part", "part_name", default=DEFAULT_PART, show_default=True,
               help="Built-in part to run on (see 'ppgp parts').")
-@gripper_option
 @click.option("--n", type=click.IntRange(min=1), default=1000, show_default=True,
               help="Grasps to plan per stable pose.")
+@click.option("--sim-grasps", type=click.IntRange(min=1), default=20, show_default=True,
+              help="Top grasps of the most probable pose simulated per method.")
+@click.option("--workers", type=click.IntRange(min=1), default=2, show_default=True,
+              help="Processes for planning and simulation (results do not depend on it).")
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
+@click.option("--cache", "cache_dir", type=click.Path(file_okay=False), default=None,
+              help="Folder caching convex decompositions  [default: $PPGP_CACHE, else "
+                   "~/.cache/ppgp].")
 @click.option("-o", "--output", "folder", type=click.Path(file_okay=False), default="ppgp-demo",
               show_default=True, help="Folder for the demo's files.")
-def demo_command(part_name, gripper, n, seed, folder):
-    """Run the whole chain on a built-in part and say where its files are."""
+def demo_command(part_name, n, sim_grasps, workers, seed, cache_dir, folder):
+    """Run the whole chain on a built-in part and say where its report is."""
     start = time.perf_counter()
     out = Path(folder)
-    part = open_part(f"builtin:{part_name}", "m", 1_000_000)
-    hand = load_gripper(gripper)
+    spec = f"builtin:{part_name}"
+    part = open_part(spec, "m", 1_000_000)
     poses = compute_stable_poses(part.mesh, center_mass=[0.0, 0.0, 0.0])
     write_json_atomic(out / "poses.json", poses_document(part, poses, 0.01))
     size = " x ".join(f"{e * 1000:.1f}" for e in part.mesh.extents)
-    click.echo(f"part builtin:{part.name}: {size} mm, {len(part.mesh.faces)} faces, "
+    click.echo(f"part {spec}: {size} mm, {len(part.mesh.faces)} faces, "
                f"{len(poses)} stable poses, the most probable p = {poses[0].probability:.3f}")
-    feature = build_part(part_name).default_feature
-    labels = make_labels(part, [{"kind": "feature", "name": feature}])
-    write_json_atomic(out / "labels.json", labels_document(part, labels))
-    click.echo(f"private zone: feature {feature}, {labels.count} faces, "
-               f"gamma = {labels.gamma:.3f}")
-    click.echo(f"{'method':8s} {'faces':>6s} {'leaked':>6s} {'similarity':>10s} "
-               f"{'grasps (pose 0)':>15s} {'best P_F':>8s}")
-    for method in METHODS:
-        masked = mask_part(part, labels.private, method)
-        package = build_package(part, masked, poses)
-        write_package(out / f"{method}.ppgp", package)
-        audit = audit_package(package, part, labels.private)
-        write_json_atomic(out / f"{method}.audit.json", audit)
-        grasps = plan_grasps(package, hand, PlanParams(n=n, seed=seed))
-        write_json_atomic(out / f"{method}.grasps.json", grasps)
-        first = grasps["poses"][0]["grasps"]
-        best = f"{first[0]['p_f']:.2f}" if first else "-"
-        click.echo(f"{method:8s} {len(package.faces):6d} {audit['leaked_private_vertices']:6d} "
-                   f"{audit['similarity']:10.3f} {len(first):15d} {best:>8s}")
-    click.echo(f"done in {time.perf_counter() - start:.1f} s; files in {out}/")
-
+    builtin = build_part(part_name)
+    features = [builtin.default_feature,
+                *sorted(f for f in part.features if f != builtin.default_feature)]
+    label_files = []
+    for k in range(1, len(features) + 1):
+        labels = make_labels(part, [{"kind": "feature", "name": f} for f in features[:k]])
+        path = out / ("labels.json" if k == 1 else f"labels-{k}.json")
+        write_json_atomic(path, labels_document(part, labels))
+        label_files.append(str(path))
+        click.echo(f"private zone {k}: {' + '.join(features[:k])}, {labels.count} faces, "
+                   f"gamma = {labels.gamma:.3f} -> {path}")
+    campaign = one_part_campaign(spec, "m", label_files).with_overrides(
+        n=n, sim_grasps=sim_grasps)
+    report = out / "report"
+    with progress_bar("trials", "trial") as progress:
+        metrics = evaluate(campaign, report, RunOptions(seed=seed, workers=workers,
+                                                        cache_dir=cache_dir, say=say,
+                                                        progress=progress))
+    methods = metrics["per_part"][0]["methods"]
+    click.echo(f"{'method':8s} {'faces':>6s} {'similarity':>10s} {'grasps':>6s} "
+               f"{'alpha':>6s} {'collide':>7s} {'lifted':>9s}")
+    for method, row in methods.items():
+        faces = "-" if row["package_faces"] is None else str(row["package_faces"])
+        similarity = "-" if row["similarity"] is None else f"{row['similarity']:.3f}"
+        alpha = "-" if row["coverage_top_pose"] is None else f"{row['coverage_top_pose']:.3f}"
+        click.echo(f"{method:8s} {faces:>6s} {similarity:>10s} {row['grasps']:6d} {alpha:>6s} "
+                   f"{row['collision_true']:7d} {row['success']:4d}/{row['trials']:<4d}")
+    click.echo(f"done in {time.perf_counter() - start:.1f} s; report: {report / 'index.html'}")

@@ -1,0 +1,100 @@
+"""Campaign files: parsing, defaults, overrides, paths relative to the file, one-line errors."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from planner.errors import PpgpError
+from sim.evaluation.campaign import Settings, one_part_campaign, read_campaign
+from tests.helpers import assert_user_error, run_cli
+
+GOOD = """
+name = "trial"
+[defaults]
+methods = ["hull", "bbox"]
+n = 300
+sim_grasps = 4
+tau = 0.2
+[[part]]
+name = "a"
+file = "parts/a.stl"
+units = "mm"
+labels = ["labels/a.json"]
+[[part]]
+name = "b"
+file = "builtin:flange"
+labels = ["labels/b1.json", "labels/b2.json"]
+"""
+
+
+def _write(tmp_path: Path, text: str) -> Path:
+    path = tmp_path / "sub" / "campaign.toml"
+    path.parent.mkdir(exist_ok=True)
+    path.write_text(text)
+    return path
+
+
+def test_a_campaign_is_read_with_its_defaults_and_paths_relative_to_it(tmp_path):
+    campaign = read_campaign(_write(tmp_path, GOOD))
+    assert campaign.name == "trial"
+    s = campaign.settings
+    assert (s.methods, s.n, s.sim_grasps, s.tau) == (("hull", "bbox"), 300, 4, 0.2)
+    assert s.gripper == Settings().gripper and s.executable_sample == Settings().executable_sample
+    a, b = campaign.parts
+    assert (a.name, a.file, a.units, a.labels) == ("a", "parts/a.stl", "mm", ("labels/a.json",))
+    assert a.path == str((tmp_path / "sub" / "parts" / "a.stl").resolve())
+    assert a.label_paths == (str((tmp_path / "sub" / "labels" / "a.json").resolve()),)
+    assert not a.nested and b.nested
+    assert b.units == "auto" and b.path == "builtin:flange"
+
+
+def test_overrides_replace_only_what_is_given(tmp_path):
+    campaign = read_campaign(_write(tmp_path, GOOD)).with_overrides(n=7, sim_grasps=None)
+    assert campaign.settings.n == 7 and campaign.settings.sim_grasps == 4
+
+
+def test_the_one_part_form_names_the_part_after_its_file(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    campaign = one_part_campaign("meshes/my part.stl", "mm", ["l.json"])
+    (entry,) = campaign.parts
+    assert entry.name == "my_part" and entry.units == "mm"
+    assert entry.path == str((tmp_path / "meshes" / "my part.stl").resolve())
+    assert one_part_campaign("builtin:shaft", "m", ["x"]).parts[0].name == "shaft"
+    with pytest.raises(PpgpError, match="--labels"):
+        one_part_campaign("builtin:shaft", "m", [])
+
+
+@pytest.mark.parametrize("text, fragment", [
+    ("name = 'x'\n", "no part"),
+    ("[[part]]\nname='a'\nfile='a.stl'\nlabels=[]\n", "labels must be a list"),
+    ("[[part]]\nname='a'\nfile='a.stl'\nunits='furlong'\nlabels=['l']\n", "units"),
+    ("[[part]]\nname='a b'\nfile='a.stl'\nlabels=['l']\n", "name"),
+    ("[[part]]\nname='a'\nfile='a.stl'\nlabels=['l']\ncolour='red'\n", "unknown key 'colour'"),
+    ("[defaults]\nmethods=['hull','blur']\n[[part]]\nname='a'\nfile='a'\nlabels=['l']\n",
+     "methods"),
+    ("[defaults]\nn=0\n[[part]]\nname='a'\nfile='a'\nlabels=['l']\n", "n = 0"),
+    ("[defaults]\ntau=1.5\n[[part]]\nname='a'\nfile='a'\nlabels=['l']\n", "tau"),
+    ("[defaults]\nspeed=3\n[[part]]\nname='a'\nfile='a'\nlabels=['l']\n", "unknown key 'speed'"),
+    ("[[part]]\nname='a'\nfile='a'\nlabels=['l']\n[[part]]\nname='a'\nfile='b'\nlabels=['l']\n",
+     "two parts are named 'a'"),
+    ("name = [\n", "not valid TOML"),
+])
+def test_a_bad_campaign_is_one_line_naming_the_mistake(tmp_path, text, fragment):
+    path = _write(tmp_path, text)
+    with pytest.raises(PpgpError, match=None) as error:
+        read_campaign(path)
+    assert fragment.lower() in str(error.value).lower()
+    assert_user_error(run_cli("evaluate", path, "-o", tmp_path / "r"), fragment)
+
+
+def test_the_command_wants_a_campaign_or_a_part(tmp_path):
+    assert_user_error(run_cli("evaluate", "-o", tmp_path / "r"), "either")
+    path = _write(tmp_path, GOOD)
+    assert_user_error(run_cli("evaluate", path, "--part", "builtin:shaft", "-o", tmp_path / "r"),
+                      "either")
+    assert_user_error(run_cli("evaluate", path, "--labels", "x.json", "-o", tmp_path / "r"),
+                      "--labels")
+    assert_user_error(run_cli("evaluate", tmp_path / "none.toml", "-o", tmp_path / "r"),
+                      "does not exist")

@@ -1,0 +1,117 @@
+"""``ppgp evaluate`` end to end on a small campaign of a built-in part, and the demo."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from planner.owner.builtin import DEFAULT_PART
+from sim.evaluation.evaluate import TAUS, UNMASKED
+from tests.helpers import run_cli
+
+METHODS = ("delete", "bbox", "hull")
+
+
+@pytest.fixture(scope="module")
+def campaign(tmp_path_factory, coacd_cache):
+    """A nested flange campaign run twice into the same folder (the second run resumes)."""
+    folder = tmp_path_factory.mktemp("campaign")
+    for name, features in (("one", ["bolt_circle"]), ("two", ["bolt_circle", "centre_bore"])):
+        args = [a for f in features for a in ("--feature", f)]
+        assert run_cli("label", "builtin:flange", *args, "-o", folder / f"{name}.json"
+                       ).exit_code == 0
+    (folder / "c.toml").write_text(
+        'name = "tiny"\n[defaults]\nn = 1000\nsim_grasps = 2\nexecutable_sample = 2000\n'
+        '[[part]]\nname = "flange"\nfile = "builtin:flange"\nunits = "m"\n'
+        'labels = ["one.json", "two.json"]\n')
+    command = ("evaluate", folder / "c.toml", "--cache", coacd_cache, "-o", folder / "report")
+    first = run_cli(*command)
+    assert first.exit_code == 0, first.stderr
+    metrics_bytes = (folder / "report" / "metrics.json").read_bytes()
+    executable = folder / "report" / "work" / "flange" / "executable.json"
+    stamp = executable.stat().st_mtime_ns
+    second = run_cli(*command)
+    assert second.exit_code == 0, second.stderr
+    return {"folder": folder, "report": folder / "report", "first": first, "second": second,
+            "metrics": json.loads(metrics_bytes), "metrics_bytes": metrics_bytes,
+            "executable_reused": executable.stat().st_mtime_ns == stamp}
+
+
+def test_a_rerun_reuses_the_stages_and_gives_the_same_bytes(campaign):
+    report = campaign["report"]
+    assert campaign["executable_reused"]
+    assert (report / "metrics.json").read_bytes() == campaign["metrics_bytes"]
+    for name in ("index.html", "summary.md", "table1.csv", "per_part.csv", "calibration.csv",
+                 "figure7_flange.png", "figure6_privacy.png", "figure6_robustness.png",
+                 "calibration.png", "timings.json"):
+        assert (report / name).is_file(), name
+    assert "index.html" in campaign["first"].stderr
+
+
+def test_supersets_never_collide_with_the_true_part_and_coverage_is_a_fraction(campaign):
+    m = campaign["metrics"]
+    assert m["format"] == "ppgp.metrics/1"
+    assert list(m["table1"]) == [UNMASKED, *METHODS]
+    (part,) = m["per_part"]
+    for method in (UNMASKED, "bbox", "hull"):
+        row = part["methods"][method]
+        assert row["grasps"] > 0
+        assert row["collision_true"] == 0 and m["table1"][method]["pct_collision_true"] == 0.0
+    for method, row in part["methods"].items():
+        assert 0.0 <= row["coverage_top_pose"] <= 1.0
+        assert row["trials"] == min(2, row["grasps"])
+        assert sum(row["outcomes"].values()) == row["trials"]
+        assert [p["pose_id"] for p in row["coverage_poses"]][0] == part["top_pose"]
+    assert part["methods"][UNMASKED]["similarity"] is None
+    assert all(0.0 < part["methods"][x]["similarity"] <= 1.0 for x in METHODS)
+    trials = sum(row["trials"] for row in part["methods"].values())
+    assert m["calibration"]["trials"] == trials
+    assert 0.0 <= part["executable_sample_stability"] <= 1.0
+
+
+def test_figure6_series_follow_the_nested_labels_and_tau(campaign):
+    m = campaign["metrics"]
+    (privacy,) = m["figure6"]["privacy_coverage"]
+    gammas = [p["gamma"] for p in privacy["points"]]
+    assert gammas[0] == 0.0 and gammas == sorted(gammas) and len(gammas) == 3
+    assert privacy["points"][0]["coverage"] == m["per_part"][0]["methods"][UNMASKED][
+        "coverage_top_pose"]
+    (robust,) = m["figure6"]["robustness_coverage"]
+    assert [p["tau"] for p in robust["points"]] == list(TAUS)
+    # the flange's top pose has fewer executable grasps than n, so every plan walked all
+    # candidates: the plans are nested in tau and coverage can only fall
+    assert all(p["exact"] for p in robust["points"])
+    coverage = [p["coverage"] for p in robust["points"]]
+    assert all(a >= b for a, b in zip(coverage, coverage[1:]))
+    assert coverage[-1] == 0.0  # P_F > 1 is impossible: no grasp, no coverage
+
+
+def test_the_report_passes_its_own_regression_gate(campaign):
+    metrics = campaign["report"] / "metrics.json"
+    result = run_cli("regress", metrics, "--baseline", metrics)
+    assert result.exit_code == 0, result.stdout
+    worse = json.loads(metrics.read_text())
+    worse["per_part"][0]["methods"]["hull"]["lift_success"] = -1.0
+    path = campaign["folder"] / "worse.json"
+    path.write_text(json.dumps(worse))
+    result = run_cli("regress", path, "--baseline", metrics)
+    assert result.exit_code == 1 and "flange" in result.stdout and "hull" in result.stdout
+
+
+def test_the_demo_runs_the_whole_chain_and_says_where_the_report_is(tmp_path, coacd_cache):
+    out = tmp_path / "demo"
+    result = run_cli("demo", "-o", out, "--n", "50", "--sim-grasps", "2", "--workers", "1",
+                     "--cache", coacd_cache)
+    assert result.exit_code == 0, result.stderr
+    poses = json.loads((out / "poses.json").read_text())
+    labels = json.loads((out / "labels.json").read_text())
+    assert poses["part"] == labels["part"] == DEFAULT_PART
+    assert str(out / "report" / "index.html") in result.stdout
+    metrics = json.loads((out / "report" / "metrics.json").read_text())
+    methods = metrics["per_part"][0]["methods"]
+    assert list(methods) == [UNMASKED, *METHODS]
+    for method, row in methods.items():
+        line = next(l for l in result.stdout.splitlines() if l.startswith(method))
+        assert 0 < row["grasps"] <= 50 and str(row["grasps"]) in line.split()
+        assert f"{row['success']}/{row['trials']}" in line.replace(" ", "")
