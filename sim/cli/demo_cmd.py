@@ -23,6 +23,7 @@ from planner.owner.pose_file import poses_document
 from planner.owner.stable_poses import compute_stable_poses
 from sim.cli.app import main, say
 from sim.cli.options import open_part
+from sim.cli.plan_cmd import gripper_option
 from sim.cli.progress import progress_bar
 from sim.evaluation.campaign import one_part_campaign
 from sim.evaluation.evaluate import RunOptions, evaluate
@@ -31,6 +32,7 @@ from sim.evaluation.evaluate import RunOptions, evaluate
 @main.command("demo")
 @click.option("--part", "part_name", default=DEFAULT_PART, show_default=True,
               help="Built-in part to run on (see 'ppgp parts').")
+@gripper_option
 @click.option("--n", type=click.IntRange(min=1), default=1000, show_default=True,
               help="Grasps to plan per stable pose.")
 @click.option("--sim-grasps", type=click.IntRange(min=1), default=20, show_default=True,
@@ -43,7 +45,7 @@ from sim.evaluation.evaluate import RunOptions, evaluate
                    "~/.cache/ppgp].")
 @click.option("-o", "--output", "folder", type=click.Path(file_okay=False), default="ppgp-demo",
               show_default=True, help="Folder for the demo's files.")
-def demo_command(part_name, n, sim_grasps, workers, seed, cache_dir, folder):
+def demo_command(part_name, gripper, n, sim_grasps, workers, seed, cache_dir, folder):
     """Run the whole chain on a built-in part and say where its report is."""
     start = time.perf_counter()
     out = Path(folder)
@@ -66,7 +68,7 @@ def demo_command(part_name, n, sim_grasps, workers, seed, cache_dir, folder):
         click.echo(f"private zone {k}: {' + '.join(features[:k])}, {labels.count} faces, "
                    f"gamma = {labels.gamma:.3f} -> {path}")
     campaign = one_part_campaign(spec, "m", label_files).with_overrides(
-        n=n, sim_grasps=sim_grasps)
+        n=n, sim_grasps=sim_grasps, gripper=gripper)
     report = out / "report"
     with progress_bar("trials", "trial") as progress:
         metrics = evaluate(campaign, report, RunOptions(seed=seed, workers=workers,
