@@ -1,8 +1,10 @@
-"""Import pybullet without its banner on stdout.
+"""Import pybullet without its banner.
 
-pybullet prints ``pybullet build time: ...`` to the C stdout when it is first imported, in
-every process; ppgp keeps stdout for results (messages go to stderr). :data:`p` is the pybullet
-module, imported with the C stdout pointed at stderr and flushed before it is restored.
+pybullet prints ``pybullet build time: ...`` from C when it is first imported, in every
+process (every simulation worker too), on stdout or stderr depending on the build; ppgp keeps
+stdout for results and stderr for messages the user needs, and the banner is neither.
+:data:`p` is the pybullet module, imported with the C stdout and stderr pointed at the null
+device and flushed before they are restored (an import error is still raised as usual).
 """
 
 from __future__ import annotations
@@ -14,15 +16,20 @@ import sys
 
 def _import_quietly():
     sys.stdout.flush()
-    saved = os.dup(1)
+    sys.stderr.flush()
+    saved = (os.dup(1), os.dup(2))
+    null = os.open(os.devnull, os.O_WRONLY)
     try:
-        os.dup2(2, 1)
+        os.dup2(null, 1)
+        os.dup2(null, 2)
         import pybullet
 
-        ctypes.CDLL(None).fflush(None)  # the banner sits in C's stdio buffer until flushed
+        ctypes.CDLL(None).fflush(None)  # the banner may sit in C's stdio buffer until flushed
     finally:
-        os.dup2(saved, 1)
-        os.close(saved)
+        for fd, copy in zip((1, 2), saved):
+            os.dup2(copy, fd)
+            os.close(copy)
+        os.close(null)
     return pybullet
 
 
