@@ -1,0 +1,113 @@
+#!/usr/bin/env bash
+# Regenerate every label file of campaigns/labels/ from the shared parts (../shared/parts) and
+# the built-in parts, with the exact `ppgp label` commands. Run from anywhere; paths are taken
+# relative to the repo root. Selectors are in each file's own frame and units (see MANIFEST.tsv).
+#
+#   bash campaigns/make_labels.sh            write campaigns/labels/*.labels.json
+#   bash campaigns/make_labels.sh --check    regenerate into a temporary folder and compare the
+#                                            bytes with the committed files (exit 1 on a difference)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+PPGP=${PPGP:-ppgp}
+PARTS=../shared/parts
+export OMP_NUM_THREADS=1
+
+out=campaigns/labels
+if [[ "${1:-}" == "--check" ]]; then
+    out=$(mktemp -d)
+    trap 'rm -rf "$out"' EXIT
+fi
+mkdir -p "$out"
+
+label() {  # label PART NAME SELECTOR...: one label file, quiet unless it fails
+    local part=$1 name=$2
+    shift 2
+    "$PPGP" label "$part" "$@" -o "$out/$name.labels.json" 2>/dev/null
+}
+
+nested() {  # nested FILE NAME then one quoted selector string per feature: NAME.nested-k = features 1..k
+    local part=$1 name=$2
+    shift 2
+    local selectors=() k=0
+    for feature in "$@"; do
+        k=$((k + 1))
+        read -r -a words <<< "$feature"
+        selectors+=("${words[@]}")
+        label "$part" "$name.nested-$k" "${selectors[@]}"
+    done
+}
+
+# ---- shared12: the largest feature of each part (one private zone) --------------------------
+# inches: the half-round counterbored notch in the -x end
+label $PARTS/tm_featuretype.stl tm_featuretype --box -2.5 -0.8 0.49 -1.7 0.8 0.99
+# metres: the through bore along x (r 19.9 mm), end faces excluded
+label $PARTS/ariac_pump_body.stl ariac_pump_body --box -0.05 -0.021 0.039 0.05 0.021 0.081
+# metres: the stepped bore (r 22 mm with its counterbore), bottom face excluded
+label $PARTS/ariac_disk.stl ariac_disk --box -0.0285 -0.0285 0.0005 0.0285 0.0285 0.03
+# metres: the cylindrical peg (connector) along +x
+label $PARTS/ariac_sensor.stl ariac_sensor --box 0.049 -0.026 0.009 0.076 0.026 0.061
+# metres: the central hole (r 38.7 mm)
+label $PARTS/ariac_gasket.stl ariac_gasket --sphere 0 0 0.0102 0.0392
+# millimetres: the bore along x (r 9 mm)
+label $PARTS/gello_xarm7_l4.stl gello_xarm7_l4 --box -42.1 43.3 -9.1 -25.4 61.4 9.1
+# millimetres: the clevis ears with the servo-horn bolt circles
+label $PARTS/gello_franka_l6.stl gello_franka_l6 --box 44 -11 -18 70 28 18
+# millimetres: the servo-horn plate (T-shaped tab with four holes)
+label $PARTS/gello_xarm7_l1.stl gello_xarm7_l1 --box -14.1 -16.1 28 14.1 8 67.6
+# millimetres: the countersunk central bore through the flange
+label $PARTS/odri_stand_attachment.stl odri_stand_attachment --box -8.5 -8.5 -11.9 8.5 8.5 -0.01
+# millimetres: the rectangular shaft socket through the hub, with its fillets
+label $PARTS/odri_timing_pulley_at3_t30.stl odri_timing_pulley_at3_t30 \
+    --box -6.2 -10.5 -8.19 6.2 10.5 8.19
+# millimetres: the two vent patterns (2 x 4 square vents in each side wall)
+label $PARTS/so101_motor_holder.stl so101_motor_holder \
+    --box -48 -21 -16.5 -31 -16.9 16.5 --box -48 -55.2 -16.5 -31 -51 16.5
+# millimetres: the servo pocket at the -x end (with its vent grid)
+label $PARTS/so101_upper_arm.stl so101_upper_arm --box -65.2 -1 -36 -38 25 32
+
+# ---- nested sequences (Figure 6): features 1, 1+2, ..., 1..5 -------------------------------
+# notch; cross bore along y; counterbored holes row y = +1; row y = -1; raised slotted platform
+nested $PARTS/tm_featuretype.stl tm_featuretype \
+    "--box -2.5 -0.8 0.49 -1.7 0.8 0.99" \
+    "--box -0.76 -1.24 0.3 -0.36 1.24 0.7" \
+    "--box -2.49 0.7 0.001 2.45 1.24 0.999" \
+    "--box -2.49 -1.24 0.001 2.45 -0.7 0.999" \
+    "--box -2.6 -1.3 1.001 2.6 1.3 1.4"
+# shaft socket; bolt hole x = +8; bolt hole x = -8; upper hub and flange; lower hub and flange
+nested $PARTS/odri_timing_pulley_at3_t30.stl odri_timing_pulley_at3_t30 \
+    "--box -6.2 -10.5 -8.19 6.2 10.5 8.19" \
+    "--box 6.2 -1.8 -8.19 9.8 1.8 8.19" \
+    "--box -9.8 -1.8 -8.19 -6.2 1.8 8.19" \
+    "--box -14.6 -14.6 4.0 14.6 14.6 8.19" \
+    "--box -14.6 -14.6 -8.19 14.6 14.6 -4.0"
+# countersunk bore; post +y; post -y; bottom spigot; bottom mounting face
+nested $PARTS/odri_stand_attachment.stl odri_stand_attachment \
+    "--box -8.5 -8.5 -11.9 8.5 8.5 -0.01" \
+    "--box -10 8.5 0.01 10 20.1 22.6" \
+    "--box -10 -20.1 0.01 10 -8.5 22.6" \
+    "--box -20.1 -20.1 -17.1 20.1 20.1 -12.01" \
+    "--box -20.1 -20.1 -12.01 20.1 20.1 -11.99"
+
+# ---- ci: built-in parts, their named features ----------------------------------------------
+# shaft: the keyway; valve_body: the through flow port
+label builtin:shaft builtin_shaft --feature keyway
+label builtin:valve_body builtin_valve_body --feature flow_port
+
+if [[ "$out" != campaigns/labels ]]; then
+    status=0
+    for file in "$out"/*.labels.json; do
+        name=$(basename "$file")
+        if ! cmp -s "$file" "campaigns/labels/$name"; then
+            echo "differs from the committed file: campaigns/labels/$name" >&2
+            status=1
+        fi
+    done
+    committed=$(ls campaigns/labels/*.labels.json | wc -l)
+    made=$(ls "$out"/*.labels.json | wc -l)
+    if [[ $committed -ne $made ]]; then
+        echo "campaigns/labels holds $committed label files, the script makes $made" >&2
+        status=1
+    fi
+    [[ $status -eq 0 ]] && echo "all $made label files regenerate byte-identical"
+    exit $status
+fi
