@@ -33,7 +33,8 @@ Physical model
   all the part's contacts, :func:`load_part_body`): without them a 40 x 40 x 80 mm box
   squeezed with 70 N (46 times its weight in friction) crept 10 mm down the fingers in the
   1 s hold; with them 0.0-0.2 mm.
-- No visual shapes (the harness runs DIRECT, without rendering); a GUI draws collision shapes.
+- No visual shapes (the harness runs DIRECT, without rendering; loaded with
+  ``URDF_IGNORE_VISUAL_SHAPES``); a GUI shows the collision shapes in wireframe only.
 - Contacts: PyBullet's GJK/EPA contacts pad every convex hull by its collision margin (0.001 m
   for URDF meshes; a compound's children ignore ``changeDynamics(collisionMargin=...)``), which
   would make the part 1 mm larger all round; boxes (the fingers) keep their size. So each
@@ -81,8 +82,9 @@ DEFAULT_MU = 0.5
 
 CACHE_ENV = "PPGP_CACHE"
 
-LOAD_FLAGS = ("URDF_USE_INERTIA_FROM_FILE",)
-"""loadURDF flags of the part and the gripper (see "Contacts" in the module docstring)."""
+LOAD_FLAGS = ("URDF_USE_INERTIA_FROM_FILE", "URDF_IGNORE_VISUAL_SHAPES")
+"""loadURDF flags of the part and the gripper: inertia from the URDF (module docstring), and
+no visual shapes (DIRECT clients render nothing; building them cost 3 ms per part load)."""
 
 PIECE_SHRINK = 0.001
 """m: each coacd piece is shrunk by PyBullet's collision margin of URDF meshes (module
@@ -327,6 +329,11 @@ def load_part_body(body: PartBody, client: int, T_world_part, mu: float = DEFAUL
                    friction_anchor: bool = False) -> int:
     """Load the part into a PyBullet client at ``T_world_part`` (4x4); returns the body id.
 
+    The part is a rigid body (``useMaximalCoordinates``), not a one-link btMultiBody: its
+    contacts with a rigid table then take Bullet's rigid-body solver path (rolling friction
+    once per contact manifold rather than per point), which made the grasp trials on an
+    84-piece part 10 % faster with the same outcomes.
+
     The part's lateral friction is set to ``mu`` (the effective coefficient when the other body
     has 1.0); ``friction_anchor`` turns PyBullet's friction anchors on for all its contacts
     (the grasp trials do, see "Friction" above); rolling and spinning friction stay 0,
@@ -339,7 +346,7 @@ def load_part_body(body: PartBody, client: int, T_world_part, mu: float = DEFAUL
                         "part body again")
     T = np.asarray(T_world_part, dtype=float)
     uid = p.loadURDF(body.urdf_path, T[:3, 3].tolist(), matrix_to_quaternion(T[:3, :3]),
-                     flags=load_flags(), physicsClientId=client)
+                     flags=load_flags(), useMaximalCoordinates=True, physicsClientId=client)
     p.changeDynamics(uid, -1, lateralFriction=float(mu),
                      frictionAnchor=1 if friction_anchor else 0, physicsClientId=client)
     return uid

@@ -151,6 +151,17 @@ class GripperBody:
                            jointChildFrameOrientation=quaternion, maxForce=self.palm_force,
                            physicsClientId=self.client)
 
+    def teleport(self, T_world_gripper, velocity) -> None:
+        """Put the gripper at ``T_world_gripper`` (4x4) moving at ``velocity`` (3,), m/s, with
+        the palm constraint's target there (for a stretch of free motion not stepped)."""
+        T = np.asarray(T_world_gripper, dtype=float)
+        quat = matrix_to_quaternion(T[:3, :3])
+        p.resetBasePositionAndOrientation(self.uid, (T[:3, 3] + T[:3, :3] @ self._com).tolist(),
+                                          quat, physicsClientId=self.client)
+        p.resetBaseVelocity(self.uid, [float(v) for v in velocity], [0.0, 0.0, 0.0],
+                            physicsClientId=self.client)
+        self.move_position(T[:3, 3].tolist(), quat)
+
     def pose(self) -> np.ndarray:
         """The gripper frame's actual pose ``T_world_gripper`` (4x4)."""
         pos, quat = p.getBasePositionAndOrientation(self.uid, physicsClientId=self.client)

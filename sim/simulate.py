@@ -19,20 +19,23 @@ Steps:
 4. ``collides_true_part`` for every remaining task (:mod:`sim.true_collision`, python-fcl on
    the true mesh, vectorised per pose), in the parent, before dispatch.
 5. The true part body (:func:`sim.body.prepare_part_body`, coacd, cached on disk) is prepared
-   in the parent; nothing of PyBullet is created there. The trial settings are the defaults
-   of :class:`sim.trial.TrialSettings` with ``shake``, and the approach distance and jaw
-   clearance of the plan (grasps.json ``parameters.backoff`` and ``clearance``), so the
-   physics approaches and opens the gripper exactly as the planner checked it.
+   in the parent. The trial settings are the defaults of :class:`sim.trial.TrialSettings`
+   with ``shake``, and the approach distance and jaw clearance of the plan (grasps.json
+   ``parameters.backoff`` and ``clearance``), so the physics approaches and opens the gripper
+   exactly as the planner checked it. Each pose with trials to run is settled once, in the
+   parent (:func:`sim.trial.settle_pose`, a pure function: its own fresh PyBullet scene), and
+   every trial of the pose starts from that settled pose (``run_trial(..., settled=)``), so
+   a row is the one a trial settling by itself would give.
 6. Run the tasks: ``workers == 1`` in this process; otherwise a pool of ``workers`` processes
    started with ``spawn`` (``OMP_NUM_THREADS=1`` and friends in each), each making its own
    PyBullet DIRECT client in :func:`sim.trial.run_trial`. A task is small and picklable (the
    PartBody of paths and hashes, the gripper dict, the grasp dict, a 4x4 pose, the settings,
-   a seed), and the worker function :func:`run_trial_task` is a module-level pure function of
-   it, so any executor (Ray) can run it. At most ``2 * workers`` tasks are in flight.
+   a seed, the settled pose), and the worker function :func:`run_trial_task` is a
+   module-level pure function of it, so any executor (Ray) can run it. At most ``2 * workers`` tasks are in flight.
 7. Each result becomes a row (:func:`make_row`) appended, flushed and fsynced in the parent.
 
 Everything PyBullet-specific is behind :class:`Physics` (``prepare_part_body``, the settings
-type, ``run_trial``), by default from :mod:`sim.body` and :mod:`sim.trial`, imported only when
+type, ``settle_pose``, ``run_trial``), by default from :mod:`sim.body` and :mod:`sim.trial`, imported only when
 a simulation runs (so other commands do not load PyBullet); tests pass their own.
 """
 
@@ -345,27 +348,33 @@ class Physics:
     prepare_part_body : (part, cache_dir=, density=) -> PartBody (small, picklable)
     settings : (shake=, approach_distance=, clearance=) -> TrialSettings; the approach
         distance and jaw clearance are the plan's ``backoff`` and ``clearance``
-    run_trial : (body, gripper, pose_id, T_table_part, grasp, settings, seed) -> dict row
+    settle_pose : (body, T_table_part, settings) -> settled pose (small, picklable)
+    run_trial : (body, gripper, pose_id, T_table_part, grasp, settings, seed, settled=)
+        -> dict row
     """
 
     prepare_part_body: Callable
     settings: Callable
+    settle_pose: Callable
     run_trial: Callable
 
 
 def default_physics() -> Physics:
     """The PyBullet harness of :mod:`sim.body` and :mod:`sim.trial` (imported on first use)."""
     from sim.body import prepare_part_body
-    from sim.trial import TrialSettings, run_trial
+    from sim.trial import TrialSettings, run_trial, settle_pose
 
-    return Physics(prepare_part_body, TrialSettings, run_trial)
+    return Physics(prepare_part_body, TrialSettings, settle_pose, run_trial)
 
 
-def run_trial_task(run_trial: Callable, body, gripper: dict, settings,
-                   task: TrialTask) -> dict:
-    """What a worker runs for one task: the physics trial's row (a pure function of its inputs)."""
+def run_trial_task(run_trial: Callable, body, gripper: dict, settings, task: TrialTask,
+                   settled) -> dict:
+    """What a worker runs for one task: the physics trial's row (a pure function of its inputs).
+
+    settled : the task's pose settled by ``Physics.settle_pose``
+    """
     return run_trial(body, gripper, task.pose_id, task.T_table_part, task.grasp, settings,
-                     task.seed)
+                     task.seed, settled=settled)
 
 
 def _init_worker(parent: int) -> None:
@@ -391,8 +400,10 @@ def _run_in_process(todo, call) -> Iterator[tuple[TrialTask, dict]]:
         yield task, call(task)
 
 
-def _run_in_pool(todo, workers: int, args: tuple) -> Iterator[tuple[TrialTask, dict]]:
-    """Results as they finish, from a spawn pool of ``workers`` processes."""
+def _run_in_pool(todo, workers: int, args: tuple,
+                 settled: dict) -> Iterator[tuple[TrialTask, dict]]:
+    """Results as they finish, from a spawn pool of ``workers`` processes; ``settled`` maps
+    pose_id to its settled pose."""
     tasks = iter(todo)
     pending: dict = {}
     context = multiprocessing.get_context("spawn")
@@ -405,7 +416,8 @@ def _run_in_pool(todo, workers: int, args: tuple) -> Iterator[tuple[TrialTask, d
                     task = next(tasks, None)
                     if task is None:
                         return
-                    pending[pool.submit(run_trial_task, *args, task)] = task
+                    pending[pool.submit(run_trial_task, *args, task,
+                                        settled[task.pose_id])] = task
 
             fill()
             while pending:
@@ -524,12 +536,16 @@ def simulate(part, grasps: GraspsFile, output: str | os.PathLike, *,
             body = physics.prepare_part_body(part, cache_dir=cache_dir, density=float(density))
             settings = physics.settings(shake=bool(shake), approach_distance=grasps.backoff,
                                         clearance=grasps.clearance)
+            settled = {pose_id: physics.settle_pose(body, T_table_part, settings)
+                       for pose_id, T_table_part in
+                       {t.pose_id: t.T_table_part for t in todo}.items()}
             args = (physics.run_trial, body, grasps.gripper_dict, settings)
             workers = min(workers, len(todo))
             if workers == 1:
-                results = _run_in_process(todo, lambda task: run_trial_task(*args, task))
+                results = _run_in_process(
+                    todo, lambda task: run_trial_task(*args, task, settled[task.pose_id]))
             else:
-                results = _run_in_pool(todo, workers, args)
+                results = _run_in_pool(todo, workers, args, settled)
             for task, result in results:
                 log.append(make_row(part, grasps, task, flags[task.key], result, run))
                 if progress:

@@ -3,7 +3,10 @@
 :func:`run_trial` is a pure function of (part body, gripper, pose, grasp, settings, seed) to
 one JSON-ready row. Every call rebuilds the scene from scratch (``resetSimulation`` on this
 process's DIRECT client, then plane, part, gripper) and never uses saveState/restoreState, so
-the same inputs give the same row (bitwise, every key but ``wall_time``) in any process.
+the same inputs give the same row (bitwise, every key but ``wall_time``) in any process. The
+settling (step 1) depends on the pose only: :func:`settle_pose` computes it in a scene of its
+own, a runner does so once per pose and passes it to every trial of the pose (``settled=``),
+and a trial given none settles first itself, with the same result.
 
 Trial, in order
 ---------------
@@ -26,13 +29,18 @@ Trial, in order
    (optionally perturbed with the seed, ``gripper_translation_sigma`` /
    ``gripper_rotation_sigma``; off by default).
 3. Pre-grasp: the gripper (:mod:`sim.gripper_body`) is loaded ``approach_distance`` (0.10 m,
-   the planner's collision back-off) behind the grasp pose along -approach, the fingers open at
+   the planner's collision back-off) behind the grasp pose along -approach, in a fresh scene
+   with the part at its settled pose (at rest), the fingers open at
    ``min(width + clearance, max_opening)`` (the planner's opening, clearance 0.01 m).
    ``penetration_pregrasp`` is the deepest gripper-part or gripper-table penetration there
    (``getClosestPoints``: a what-if query, negative distance = penetration); deeper than
    ``collision_depth`` is an approach collision at once (with the deeper body).
 4. Approach: the palm target moves in a straight line to the grasp pose at
    ``approach_speed`` (0.5 m/s), then ``approach_dwell`` (0.05 s) lets the palm catch up.
+   The stretch of the line where the gripper stays farther than ``approach_lead`` (0.02 m)
+   from part and table (their closest distance at the pre-grasp pose, less the distance
+   travelled) is not stepped: nothing can touch there, so the gripper is put where the target
+   is at its end, moving at the approach speed, and the steps start from there.
    After every step the gripper's contact points with the part and with the table are read
    (``getContactPoints``, refreshed by the step; PyBullet may list points that do not touch
    yet, so only a point deeper than ``collision_depth`` (0.5 mm) or pushing with more than
@@ -131,7 +139,8 @@ class TrialSettings:
     unstable when ``moved > unstable_moved`` 0.01 m or ``turned > unstable_turned`` 10 deg.
 
     Approach: ``approach_distance`` 0.10 m (the planner's back-off), ``approach_speed``
-    0.5 m/s, ``approach_dwell`` 0.05 s, ``clearance`` 0.01 m (jaw opening beyond the width, as
+    0.5 m/s, ``approach_dwell`` 0.05 s, ``approach_lead`` 0.02 m (the last stretch of free
+    travel that is stepped), ``clearance`` 0.01 m (jaw opening beyond the width, as
     the planner), a contact is a collision when deeper than ``collision_depth`` 0.0005 m or
     pushing with more than ``collision_force`` 5.0 N (grazing contacts measured 1.0-1.6 N,
     shoves 100-500 N); so is an approach that left the part moved by more than
@@ -166,6 +175,7 @@ class TrialSettings:
     approach_distance: float = 0.10
     approach_speed: float = 0.5
     approach_dwell: float = 0.05
+    approach_lead: float = 0.02
     clearance: float = 0.01
     collision_depth: float = 0.0005
     collision_force: float = 5.0
@@ -242,7 +252,7 @@ def _new_scene(settings: TrialSettings) -> tuple[int, int]:
                                 numSolverIterations=settings.solver_iterations, numSubSteps=0,
                                 deterministicOverlappingPairs=1, physicsClientId=c)
     shape = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=c)
-    plane = p.createMultiBody(0, shape, physicsClientId=c)
+    plane = p.createMultiBody(0, shape, useMaximalCoordinates=True, physicsClientId=c)
     # Bullet combines rolling friction as rf_a * mu_b + mu_a * rf_b: set on the table only, the
     # part-table pair gets table_rolling and the finger-part pairs none
     rolling = settings.table_rolling / settings.mu if settings.mu > 0 else 0.0
@@ -270,22 +280,18 @@ def _min_distance(c: int, a: int, b: int, reach: float) -> float:
 # ------------------------------------------------------------------------------- settling
 
 
-@dataclass
-class _Settled:
-    part: int
-    T_world_part: np.ndarray
-    moved: float
-    turned: float
-    rested: bool
-    unstable: bool
-    steps: int
+def settle_pose(body: PartBody, T_table_part, settings: TrialSettings | None = None) -> dict:
+    """Place the part in a stable pose on the plane z = 0 and let it settle (module docstring).
 
-
-def _place_and_settle(c: int, plane: int, body: PartBody, T_table_part,
-                      settings: TrialSettings) -> _Settled:
+    Returns ``{"T_table_part": settled 4x4 list, "moved": m, "turned": rad, "rested": bool,
+    "unstable": bool, "steps": int}``: small and picklable, a pure function of its inputs
+    (its own fresh scene), and what :func:`run_trial` starts from (``settled=``).
+    """
+    settings = settings or TrialSettings()
     T = np.array(T_table_part, dtype=float)
     if T.shape != (4, 4) or not np.all(np.isfinite(T)):
         raise PpgpError("T_table_part must be a finite 4x4 transform")
+    c, plane = _new_scene(settings)
     part = load_part_body(body, c, T, settings.mu, friction_anchor=True)
     gap = _min_distance(c, part, plane, 1.0)
     if math.isfinite(gap):
@@ -312,20 +318,8 @@ def _place_and_settle(c: int, plane: int, body: PartBody, T_table_part,
     moved = float(np.linalg.norm(settled[:3, 3] - placed[:3, 3]))
     turned = _angle_between(placed[:3, :3], settled[:3, :3])
     unstable = (not rested) or moved > settings.unstable_moved or turned > settings.unstable_turned
-    return _Settled(part, settled, moved, turned, rested, unstable, steps)
-
-
-def settle_pose(body: PartBody, T_table_part, settings: TrialSettings | None = None) -> dict:
-    """Place the part in a stable pose on the plane z = 0 and let it settle (module docstring).
-
-    Returns ``{"T_table_part": settled 4x4 list, "moved": m, "turned": rad, "rested": bool,
-    "unstable": bool, "steps": int}``; the same settling :func:`run_trial` starts with.
-    """
-    settings = settings or TrialSettings()
-    c, plane = _new_scene(settings)
-    s = _place_and_settle(c, plane, body, T_table_part, settings)
-    return {"T_table_part": s.T_world_part.tolist(), "moved": s.moved, "turned": s.turned,
-            "rested": s.rested, "unstable": s.unstable, "steps": s.steps}
+    return {"T_table_part": settled.tolist(), "moved": moved, "turned": turned,
+            "rested": rested, "unstable": unstable, "steps": steps}
 
 
 # ------------------------------------------------------------------------------ one trial
@@ -374,7 +368,7 @@ _FLOAT_KEYS = ("settle_moved", "settle_turned", "penetration_pregrasp", "approac
 
 
 def run_trial(body: PartBody, gripper: dict, pose_id: int, T_table_part, grasp: dict,
-              settings: TrialSettings, seed: int) -> dict:
+              settings: TrialSettings, seed: int, settled: dict | None = None) -> dict:
     """Simulate one planned grasp on the TRUE part (module docstring); one JSON-ready row.
 
     body : PartBody from :func:`sim.body.prepare_part_body`
@@ -385,6 +379,8 @@ def run_trial(body: PartBody, gripper: dict, pose_id: int, T_table_part, grasp: 
         part frame, metres)
     settings : TrialSettings
     seed : int, recorded; drives only the optional gripper-pose perturbation
+    settled : :func:`settle_pose` of ``(body, T_table_part, settings)``, computed here if None
+        (a runner settles each pose once and passes it to all its grasps; the row is the same)
 
     Malformed inputs raise PpgpError; a PyBullet failure is the outcome ``sim_error``.
     """
@@ -401,7 +397,9 @@ def run_trial(body: PartBody, gripper: dict, pose_id: int, T_table_part, grasp: 
            "approach_force": 0.0, "closed_opening": None, "final_opening": None,
            "lift_height": 0.0, "slip": None, "contacts_end": 0, "steps": 0, "error": None}
     try:
-        _simulate(row, body, g, T_table_part, T_part_gripper, width, settings)
+        if settled is None:
+            settled = settle_pose(body, T_table_part, settings)
+        _simulate(row, body, g, settled, T_part_gripper, width, settings)
     except PpgpError:
         raise
     except Exception as err:  # noqa: BLE001  (any failure of the physics is recorded)
@@ -430,24 +428,26 @@ def _in_gripper(hand: GripperBody, c: int, part: int) -> np.ndarray:
     return T[:3, :3].T @ (_state(c, part)[:3, 3] - T[:3, 3])
 
 
-def _simulate(row: dict, body: PartBody, g: ParallelJawGripper, T_table_part,
+def _simulate(row: dict, body: PartBody, g: ParallelJawGripper, settled: dict,
               T_part_gripper: np.ndarray, width: float, s: TrialSettings) -> None:
-    c, plane = _new_scene(s)
-    settled = _place_and_settle(c, plane, body, T_table_part, s)
-    part = settled.part
-    row.update(unstable=settled.unstable, settle_moved=settled.moved,
-               settle_turned=settled.turned)
-    steps = settled.steps
+    row.update(unstable=bool(settled["unstable"]), settle_moved=settled["moved"],
+               settle_turned=settled["turned"])
+    steps = int(settled["steps"])
 
     def done(outcome: str) -> None:
         row["outcome"] = outcome
         row["steps"] = steps
 
-    if not settled.rested:
+    if not settled["rested"]:
         return done("unstable_pose")
+    T_rest = np.array(settled["T_table_part"], dtype=float)
+    if T_rest.shape != (4, 4) or not np.all(np.isfinite(T_rest)):
+        raise PpgpError("settled T_table_part must be a finite 4x4 transform")
+    c, plane = _new_scene(s)
+    part = load_part_body(body, c, T_rest, s.mu, friction_anchor=True)
 
     # pre-grasp
-    T_grasp = settled.T_world_part @ T_part_gripper
+    T_grasp = T_rest @ T_part_gripper
     approach = T_grasp[:3, 2]
     opening = min(width + s.clearance, g.max_opening)
     T_pre = T_grasp.copy()
@@ -461,10 +461,19 @@ def _simulate(row: dict, body: PartBody, g: ParallelJawGripper, T_table_part,
     if row["penetration_pregrasp"] > s.collision_depth:
         return done("approach_collision_part" if d_part <= d_table else "approach_collision_table")
 
-    # approach
+    # approach: the free stretch (farther from part and table than approach_lead) is not
+    # stepped, the gripper starts where it would be then, at the approach speed
     quat = matrix_to_quaternion(T_grasp[:3, :3])
     n = s.steps(s.approach_distance / s.approach_speed)
-    for k in range(1, n + s.steps(s.approach_dwell) + 1):
+    reach = s.approach_distance + s.approach_lead
+    gap = min(_min_distance(c, hand.uid, part, reach), _min_distance(c, hand.uid, plane, reach))
+    free = min(gap, reach) - s.approach_lead
+    first = min(n, int(math.floor(free / s.approach_distance * n))) if free > 0 else 0
+    if first > 0:
+        T_start = T_grasp.copy()
+        T_start[:3, 3] -= (1.0 - first / n) * s.approach_distance * approach
+        hand.teleport(T_start, s.approach_speed * approach)
+    for k in range(first + 1, n + s.steps(s.approach_dwell) + 1):
         target = T_grasp[:3, 3] - max(0.0, 1.0 - k / n) * s.approach_distance * approach
         hand.move_position(target.tolist(), quat)
         hand.step()
@@ -481,8 +490,8 @@ def _simulate(row: dict, body: PartBody, g: ParallelJawGripper, T_table_part,
             return done("approach_collision_table" if table else "approach_collision_part")
 
     now = _state(c, part)
-    if (np.linalg.norm(now[:3, 3] - settled.T_world_part[:3, 3]) > s.approach_nudge
-            or _angle_between(now[:3, :3], settled.T_world_part[:3, :3])
+    if (np.linalg.norm(now[:3, 3] - T_rest[:3, 3]) > s.approach_nudge
+            or _angle_between(now[:3, :3], T_rest[:3, :3])
             > s.approach_nudge_angle):
         row["final_opening"] = hand.opening()
         return done("approach_collision_part")
@@ -537,7 +546,7 @@ def _simulate(row: dict, body: PartBody, g: ParallelJawGripper, T_table_part,
     if not np.all(np.isfinite(end)):
         row["error"] = "non-finite part pose"
         return done("sim_error")
-    row["lift_height"] = float(end[2, 3] - settled.T_world_part[2, 3])
+    row["lift_height"] = float(end[2, 3] - T_rest[2, 3])
     row["final_opening"] = hand.opening()
     row["slip"] = float(np.linalg.norm(_in_gripper(hand, c, part) - grasped_at))
     touching = hand.touching(part, s.contact_distance)

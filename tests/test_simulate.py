@@ -71,8 +71,17 @@ def fake_prepare_part_body(part, cache_dir=None, density=1200.0, threshold=0.05,
 _CALLS = [0]
 
 
-def fake_run_trial(body, gripper, pose_id, T_table_part, grasp, settings, seed):
+def fake_settle_pose(body, T_table_part, settings):
+    """The pose lowered by a body-dependent amount (a deterministic function of its inputs)."""
+    T = np.array(T_table_part, dtype=float)
+    T[2, 3] -= 1e-9 * (int(body.part_sha256[:4], 16) % 1000)
+    return {"T_table_part": T.tolist(), "moved": 0.0, "turned": 0.0, "rested": True,
+            "unstable": False, "steps": 1}
+
+
+def fake_run_trial(body, gripper, pose_id, T_table_part, grasp, settings, seed, settled):
     """A deterministic function of every input; sleeps; can crash its process on request."""
+    assert settled == fake_settle_pose(body, T_table_part, settings)
     crash_after = os.environ.get(CRASH_ENV)
     if crash_after is not None and _CALLS[0] >= int(crash_after):
         os.kill(os.getpid(), signal.SIGKILL)
@@ -99,7 +108,7 @@ def fake_run_trial(body, gripper, pose_id, T_table_part, grasp, settings, seed):
     }
 
 
-FAKE = Physics(fake_prepare_part_body, FakeSettings, fake_run_trial)
+FAKE = Physics(fake_prepare_part_body, FakeSettings, fake_settle_pose, fake_run_trial)
 
 # the CLI in a subprocess, with the fake physics
 FAKE_CLI = ("import sys, sim.simulate, tests.test_simulate as t; "

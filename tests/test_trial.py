@@ -328,11 +328,20 @@ def _loaded(body: PartBody, T=None):
 
 
 def test_more_than_16_pieces_are_all_loaded(cubes):
-    _, body = cubes
+    part, body = cubes
     assert body.pieces >= 20
     client, uid = _loaded(body)
     try:
-        assert len(p.getCollisionShapeData(uid, -1, physicsClientId=client)) == body.pieces
+        probe = p.createMultiBody(0, p.createCollisionShape(p.GEOM_SPHERE, radius=0.001,
+                                                            physicsClientId=client),
+                                  physicsClientId=client)
+        inside = []
+        for cube in part.mesh.split(only_watertight=False):  # centres in the part frame
+            p.resetBasePositionAndOrientation(probe, cube.bounds.mean(axis=0).tolist(),
+                                              [0, 0, 0, 1], physicsClientId=client)
+            points = p.getClosestPoints(probe, uid, 0.0, physicsClientId=client)
+            inside.append(min((q[8] for q in points), default=1.0) < -0.001)  # centre inside
+        assert len(inside) == 20 and all(inside)  # every cube is solid in PyBullet
     finally:
         p.disconnect(client)
 
@@ -350,7 +359,9 @@ def test_mass_and_inertia_in_pybullet_are_density_times_the_parts(which, box, bo
     assert info[0] == pytest.approx(density * part.volume, rel=1e-9)
     np.testing.assert_allclose(info[2], density * np.diag(part.inertia), rtol=1e-6)
     np.testing.assert_allclose(info[3], [0, 0, 0], atol=1e-12)  # inertial frame at the COM
-    np.testing.assert_allclose(info[4], [0, 0, 0, 1], atol=1e-12)  # principal axes
+    # principal axes: a rigid body (maximal coordinates) reports its identity inertial
+    # orientation as unset zeros
+    assert list(info[4]) in ([0, 0, 0, 1], [0, 0, 0, 0])
     assert info[1] == SETTINGS.mu  # the part's friction is the effective one
     if which == "box":  # solid box: m (b^2 + c^2) / 12
         m = body.mass
