@@ -26,7 +26,7 @@ def run(args: list[str]) -> None:
                    stderr=subprocess.DEVNULL)
 
 
-def check_package(part_file: Path, units: str, labels: Path, method: str, n: int,
+def check_package(part_file: Path | str, units: str, labels: Path, method: str, n: int,
                   gripper: str, tmp: Path) -> tuple[int, float, float]:
     """(grasps on the most probable pose, its probability, plan wall seconds) for one package."""
     package, grasps = tmp / "part.ppgp", tmp / "grasps.json"
@@ -55,7 +55,7 @@ def main() -> int:
         for entry in campaign["part"]:
             methods = entry.get("methods", defaults.get("methods", ["delete", "bbox", "hull"]))
             gripper = entry.get("gripper", defaults.get("gripper", "franka_hand"))
-            part_file = folder / entry["file"]
+            part_file = entry["file"] if entry["file"].startswith("builtin:") else folder / entry["file"]
             for label in entry["labels"]:
                 labels = folder / label
                 doc = json.loads(labels.read_text())

@@ -40,10 +40,10 @@ nested() {  # nested FILE NAME then one quoted selector string per feature: NAME
 # ---- shared12: the largest feature of each part (one private zone) --------------------------
 # inches: the half-round counterbored notch in the -x end
 label $PARTS/tm_featuretype.stl tm_featuretype --box -2.5 -0.8 0.49 -1.7 0.8 0.99
-# metres: the through bore along x (r 19.9 mm), end faces excluded
-label $PARTS/ariac_pump_body.stl ariac_pump_body --box -0.05 -0.021 0.039 0.05 0.021 0.081
-# metres: the stepped bore (r 22 mm with its counterbore), bottom face excluded
-label $PARTS/ariac_disk.stl ariac_disk --box -0.0285 -0.0285 0.0005 0.0285 0.0285 0.03
+# millimetres: the vented servo pocket at the +y end
+label $PARTS/so101_rotation_pitch.stl so101_rotation_pitch --box -60 62 -23.1 0.1 84.5 23.1
+# millimetres (open mesh): the servo-horn mount, both ears with their bolt patterns
+label $PARTS/koch_gripper_moving.stl koch_gripper_moving --box -5.1 -8.1 -0.1 16.1 8.6 35.6
 # metres: the cylindrical peg (connector) along +x
 label $PARTS/ariac_sensor.stl ariac_sensor --box 0.049 -0.026 0.009 0.076 0.026 0.061
 # metres: the central hole (r 38.7 mm)
