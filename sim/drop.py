@@ -12,7 +12,8 @@ One drop (:func:`drop_once`, a pure function of (body, settings, height, orienta
 - Scene rebuilt from scratch (``resetSimulation``, as NOTES recommend for bitwise
   reproducibility) with the grasp trials' engine settings (sim/trial.py): gravity 9.81 m/s^2
   along -z, time step ``timestep`` (1/240 s), ``solver_iterations`` (50), no sub-steps,
-  ``deterministicOverlappingPairs=1``, the default contact algorithm (no SAT); a static plane z = 0 (lateral friction
+  ``deterministicOverlappingPairs=1``, the default contact algorithm (no SAT); a static plane z = 0,
+  a rigid body like the part (lateral friction
   ``plane_mu`` = 1.0, so the part's ``mu`` = 0.5 is the effective coefficient, the sim/body.py
   convention).
 - The part is loaded by :func:`sim.body.load_part_body` (the URDF with the flags sim/body.py
@@ -292,7 +293,8 @@ def drop_once(body, settings: DropSettings, height: float, quaternion, client: i
                                 deterministicOverlappingPairs=1,
                                 enableSAT=int(settings.enable_sat), physicsClientId=client)
     plane_shape = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=client)
-    plane = p.createMultiBody(0.0, plane_shape, physicsClientId=client)
+    plane = p.createMultiBody(0.0, plane_shape, useMaximalCoordinates=True,
+                              physicsClientId=client)
     p.changeDynamics(plane, -1, lateralFriction=settings.plane_mu, physicsClientId=client)
     T = np.eye(4)
     T[:3, :3] = rotation_matrices(np.asarray(quaternion)[None])[0]
