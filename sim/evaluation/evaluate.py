@@ -261,8 +261,9 @@ class _PartEvaluation:
         privacy = [{"gamma": 0.0, "coverage": baseline["coverage_top_pose"]}]
         for k, labels in enumerate(self.labels):
             package = self.package("hull", labels)
-            doc, _, _ = _plan(self.folder, f"nested-{k + 1}.hull", package, self.gripper,
-                              self.params(), self.options.workers)
+            name = "hull" if k == 0 else f"nested-{k + 1}.hull"  # the first is the hull plan
+            doc, _, _ = _plan(self.folder, name, package, self.gripper, self.params(),
+                              self.options.workers)
             e = at_tau(self.executable.get(self.top_pose, _empty()), self.settings.tau)
             c = coverage_against(pose_arrays(doc).get(self.top_pose, _empty()), e, self.lam)
             privacy.append({"gamma": labels.gamma, "coverage": c["coverage"]})
