@@ -69,7 +69,7 @@ model at this n; NOTES: about 0.015-0.025 at n = 2000, 0.05-0.08 at n = 200.
 Document ``ppgp.drops/1``
 -------------------------
 ``format``; ``part``, ``part_sha256``, ``units``, ``scale_to_m`` (:meth:`Part.identity`);
-``body``: ``{pieces, mass, density}`` of the simulated body; ``n``, ``seed``, ``height`` (m);
+``body``: ``{pieces, mass, density, coacd_threshold}`` of the simulated body; ``n``, ``seed``, ``height`` (m);
 ``settings``: ``{timestep, solver_iterations, gravity, mu, plane_mu, linear_threshold (m/s),
 angular_threshold (rad/s), rest_time (s), drift_time (s), drift_sample (s), drift_angle_deg,
 drift_distance (m), max_time (s), tolerance_deg, noise_draws, enable_sat}``;
@@ -491,6 +491,8 @@ def drop_test(part, body, poses=None, n: int = DEFAULT_N, seed: int = 0,
     if body.part_sha256 != part.sha256:
         raise PpgpError(f"the part body {body.urdf_path} was made for another part (hash "
                         f"{body.part_sha256[:12]}, part {part.name} has {part.sha256[:12]})")
+    from sim.body import read_manifest
+
     if poses is None:
         from planner.owner.stable_poses import compute_stable_poses
 
@@ -515,7 +517,8 @@ def drop_test(part, body, poses=None, n: int = DEFAULT_N, seed: int = 0,
         "format": FORMAT,
         **part.identity(),
         "body": {"pieces": int(body.pieces), "mass": float(body.mass),
-                 "density": None if density is None else float(density)},
+                 "density": None if density is None else float(density),
+                 "coacd_threshold": float(read_manifest(body)["threshold"])},
         "n": int(n),
         "seed": int(seed),
         "height": float(height),

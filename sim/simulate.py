@@ -60,6 +60,7 @@ import numpy as np
 from grippers import ParallelJawGripper
 from grippers.errors import GripperError
 from planner.errors import PpgpError
+from sim.body import DEFAULT_THRESHOLD
 from sim.threads import THREAD_VARIABLES, single_threaded_children
 from sim.trial_log import FORMAT, TrialLog
 from sim.true_collision import TrueCollision
@@ -345,7 +346,8 @@ def true_collision_flags(part, grasps: GraspsFile,
 class Physics:
     """The physics a simulation runs (module-level callables, so they pickle by reference).
 
-    prepare_part_body : (part, cache_dir=, density=) -> PartBody (small, picklable)
+    prepare_part_body : (part, cache_dir=, density=, threshold=) -> PartBody (small,
+        picklable; ``threshold`` is the coacd concavity threshold)
     settings : (shake=, approach_distance=, clearance=) -> TrialSettings; the approach
         distance and jaw clearance are the plan's ``backoff`` and ``clearance``
     settle_pose : (body, T_table_part, settings) -> settled pose (small, picklable)
@@ -444,7 +446,7 @@ def make_row(part, grasps: GraspsFile, task: TrialTask, collides: bool, result: 
     """The trial log row of one trial (keys: :mod:`sim.trial_log`).
 
     result : the physics trial's dict (must have a valid ``outcome``); run : ``run_seed``,
-    ``shake``, ``density``.
+    ``shake``, ``density``, ``coacd_threshold``.
     """
     if not isinstance(result, dict) or result.get("outcome") not in OUTCOMES:
         outcome = result.get("outcome") if isinstance(result, dict) else result
@@ -491,7 +493,8 @@ def simulate(part, grasps: GraspsFile, output: str | os.PathLike, *,
              seed: int = 0, cache_dir: str | os.PathLike | None = None,
              density: float = DEFAULT_DENSITY, physics: Physics | None = None,
              progress: Callable[[int, int], None] | None = None,
-             say: Callable[[str], None] | None = None) -> SimulationRun:
+             say: Callable[[str], None] | None = None,
+             coacd_threshold: float = DEFAULT_THRESHOLD) -> SimulationRun:
     """Simulate the grasps of ``grasps`` on the TRUE ``part``, appending rows to ``output``.
 
     part : planner.owner.part.Part, the true part (its sha256 must be the grasps file's)
@@ -505,6 +508,9 @@ def simulate(part, grasps: GraspsFile, output: str | os.PathLike, *,
     physics : Physics (default :func:`default_physics`)
     progress : optional callback(trials_done_now, trials_to_do), called with 0 first
     say : optional callback for messages to the user
+    coacd_threshold : the part body's coacd concavity threshold in (0, 1]
+        (:data:`sim.body.DEFAULT_THRESHOLD`); recorded in every row and part of the run's
+        identity, like ``density``
 
     With ``workers > 1`` the pool uses the spawn start method, which imports the caller's
     main module again in each worker: a script calling this must do so under
@@ -518,9 +524,13 @@ def simulate(part, grasps: GraspsFile, output: str | os.PathLike, *,
         raise PpgpError(f"--workers {workers!r}: the number of workers must be an integer >= 1")
     if not _is_number(density) or density <= 0:
         raise PpgpError(f"--density {density!r}: the density must be a number > 0 (kg/m^3)")
+    if not _is_number(coacd_threshold) or not 0.0 < coacd_threshold <= 1.0:
+        raise PpgpError(f"--coacd-threshold {coacd_threshold!r}: give a number in (0, 1] "
+                        f"(default {DEFAULT_THRESHOLD})")
     check_part(grasps, part)
     tasks = select_tasks(grasps, max_grasps, seed)
-    run = {"run_seed": seed, "shake": bool(shake), "density": float(density)}
+    run = {"run_seed": seed, "shake": bool(shake), "density": float(density),
+           "coacd_threshold": float(coacd_threshold)}
     identity = {"part_sha256": part.sha256, "grasps_sha256": grasps.sha256, **run}
     with TrialLog(output, identity, say=say) as log:
         todo = [t for t in tasks if t.key not in log.keys]
@@ -533,7 +543,8 @@ def simulate(part, grasps: GraspsFile, output: str | os.PathLike, *,
         if todo:
             physics = physics or default_physics()
             flags = true_collision_flags(part, grasps, todo)
-            body = physics.prepare_part_body(part, cache_dir=cache_dir, density=float(density))
+            body = physics.prepare_part_body(part, cache_dir=cache_dir, density=float(density),
+                                             threshold=float(coacd_threshold))
             settings = physics.settings(shake=bool(shake), approach_distance=grasps.backoff,
                                         clearance=grasps.clearance)
             settled = {pose_id: physics.settle_pose(body, T_table_part, settings)

@@ -31,6 +31,7 @@ from planner.owner.stable_poses import compute_stable_poses
 from planner.owner.upload import build_package
 from planner.service.collision import CollisionChecker
 from planner.service.plan import PlanParams, plan_grasps
+from sim.body import DEFAULT_THRESHOLD
 from sim.simulate import OUTCOMES, Physics, read_grasps, select_tasks, trial_seed
 from sim.trial_log import FORMAT, read_rows
 from sim.true_collision import TrueCollision
@@ -219,6 +220,7 @@ def test_rows_carry_the_required_keys(grasps_file, reference):
         assert row["seed"] == trial_seed(0, pose_id, grasp_id)
         assert row["collides_true_part"] is False  # unmasked: planner and truth agree
         assert (row["run_seed"], row["shake"], row["density"]) == (0, False, 1200.0)
+        assert row["coacd_threshold"] == DEFAULT_THRESHOLD
 
 
 def test_summary_per_pose(grasps_file, fake, tmp_path):
@@ -320,12 +322,35 @@ def test_a_log_of_another_run_is_refused(grasps_file, fake, tmp_path):
     before = out.read_bytes()
     assert_user_error(_simulate(grasps_file, out, "--seed", "3"), "--seed", "another -o")
     assert_user_error(_simulate(grasps_file, out, "--shake"), "--shake", "delete the file")
+    assert_user_error(_simulate(grasps_file, out, "--coacd-threshold", "0.1"),
+                      "coacd_threshold", "another -o")
     other = _plan(PART, 3, tmp_path / "other.json")
     assert_user_error(_simulate(other, out), "grasps file (grasps_sha256)", "another -o")
     out.write_bytes(b"not json\n" + before)
     assert_user_error(_simulate(grasps_file, out), "line 1", "not a JSON trial row")
     out.write_bytes(before + before)
     assert_user_error(_simulate(grasps_file, out), "a second time")
+
+
+def test_the_coacd_threshold_reaches_the_part_body_and_the_rows(grasps_file, tmp_path,
+                                                               monkeypatch):
+    asked = []
+
+    def prepare(part, cache_dir=None, density=1200.0, threshold=None):
+        asked.append(threshold)
+        return fake_prepare_part_body(part, cache_dir, density, threshold)
+
+    monkeypatch.setattr("sim.simulate.default_physics",
+                        lambda: dataclasses.replace(FAKE, prepare_part_body=prepare))
+    monkeypatch.delenv(CRASH_ENV, raising=False)
+    out = tmp_path / "t.jsonl"
+    assert _simulate(grasps_file, out, "--max-grasps", "1", "--coacd-threshold", "0.03"
+                     ).exit_code == 0
+    assert asked == [0.03]
+    assert {row["coacd_threshold"] for row in read_rows(out)} == {0.03}
+    for bad in ("0", "1.5"):
+        result = _simulate(grasps_file, tmp_path / "x.jsonl", "--coacd-threshold", bad)
+        assert result.exit_code == 2 and "--coacd-threshold" in result.stderr
 
 
 def test_two_runs_cannot_write_one_log_at_once(tmp_path):

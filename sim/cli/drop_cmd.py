@@ -9,6 +9,7 @@ import click
 from planner.jsonio import write_json_atomic
 from sim.cli.app import main, say
 from sim.cli.options import PART_HELP, open_part, part_options
+from sim.cli.simulate_cmd import coacd_threshold_option
 
 TOP_POSES = 8
 """How many poses the summary lists (most probable first)."""
@@ -35,10 +36,11 @@ TOP_POSES = 8
 @click.option("--cache", "cache_dir", type=click.Path(file_okay=False), default=None,
               help="Cache folder of the convex decomposition (default $PPGP_CACHE or "
                    "~/.cache/ppgp).")
+@coacd_threshold_option
 @click.option("-o", "--output", type=click.Path(dir_okay=False), required=True,
               help="Where to write drops.json (format ppgp.drops/1, see README).")
 def drop_command(part, units, max_faces, n, seed, workers, height, tolerance, density,
-                 cache_dir, output):
+                 cache_dir, coacd_threshold, output):
     from sim.drop import DropSettings, check_arguments, drop_test, run_drops
 
     settings = DropSettings(tolerance_deg=tolerance)
@@ -51,7 +53,8 @@ def drop_command(part, units, max_faces, n, seed, workers, height, tolerance, de
 
     poses = compute_stable_poses(loaded.mesh, center_mass=[0.0, 0.0, 0.0])
     start = time.perf_counter()
-    body = prepare_part_body(loaded, cache_dir=cache_dir, density=density)
+    body = prepare_part_body(loaded, cache_dir=cache_dir, density=density,
+                             threshold=coacd_threshold)
     plural = "s" if body.pieces != 1 else ""
     say(f"{loaded.name}: {body.pieces} convex piece{plural}, {body.mass * 1000:.1f} g "
         f"({time.perf_counter() - start:.1f} s)")

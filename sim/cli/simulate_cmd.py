@@ -5,6 +5,7 @@ from __future__ import annotations
 import click
 from tqdm import tqdm
 
+from sim.body import DEFAULT_THRESHOLD
 from sim.cli.app import main, say
 from sim.cli.options import part_options, open_part
 from sim.simulate import (
@@ -16,6 +17,13 @@ from sim.simulate import (
     summarize,
     summary_of,
 )
+
+
+coacd_threshold_option = click.option(
+    "--coacd-threshold", type=click.FloatRange(min=0.0, max=1.0, min_open=True),
+    default=DEFAULT_THRESHOLD, show_default=True,
+    help="coacd concavity threshold of the true part's convex pieces: smaller is closer to "
+         "the mesh (bores, slots), more pieces and a slower decomposition (README).")
 
 
 @main.command("simulate")
@@ -36,10 +44,11 @@ from sim.simulate import (
 @click.option("--density", type=click.FloatRange(min=0.0, min_open=True),
               default=DEFAULT_DENSITY, show_default=True,
               help="Density of the true part (kg/m^3), for its mass and inertia.")
+@coacd_threshold_option
 @click.option("-o", "--output", type=click.Path(dir_okay=False), required=True,
               help="Trial log (JSON Lines, format ppgp.trial/1); an existing one is resumed.")
 def simulate_command(part, units, max_faces, grasps_path, max_grasps, shake, workers, seed,
-                     cache_dir, density, output):
+                     cache_dir, density, coacd_threshold, output):
     """Try the planned grasps of GRASPS.json on the TRUE PART, one physics trial per grasp.
 
     In each trial the true part rests in the planned stable pose and the gripper the plan was
@@ -61,7 +70,7 @@ def simulate_command(part, units, max_faces, grasps_path, max_grasps, shake, wor
         try:
             run = simulate(loaded, grasps, output, max_grasps=max_grasps, shake=shake,
                            workers=workers, seed=seed, cache_dir=cache_dir, density=density,
-                           progress=progress, say=say)
+                           progress=progress, say=say, coacd_threshold=coacd_threshold)
         except WorkerCrashed as err:
             raise click.ClickException(
                 f"{err}; the trials finished so far are safe in {output}: rerun the same "
