@@ -57,7 +57,11 @@ Trial, in order
 6. Lift ``lift_distance`` (0.10 m) in ``lift_time`` (0.4 s, smooth-step profile), hold
    ``hold_time`` (1 s), then if ``shake``: the palm target offset by
    ``shake_amplitude * sin(2 pi shake_frequency t)`` (0.02 m, 2 Hz) along world x and z at
-   once for ``shake_time`` (1 s; peak acceleration 3.2 m/s^2 per axis). Every
+   once for ``shake_time`` (1 s; peak acceleration 3.2 m/s^2 per axis). While the part's
+   bounding box is more than ``table_clearance`` (0.01 m) above the table, its collision
+   pair with the table is switched off (PyBullet otherwise tests every coacd piece against
+   the infinite plane in every step, 15 % of a trial on a 191-piece part; nothing within
+   reach of one step is lost: 1 cm in a step is 2.4 m/s). Every
    ``check_every`` (12) steps the finger-part contacts are read; none at two checks in a row
    ends the trial early as ``dropped``.
 7. Outcome: ``success`` if at the end both fingers touch the part and its centre of mass rose
@@ -150,7 +154,8 @@ class TrialSettings:
     ``squeeze_ramp`` 0.1 s, ``contact_distance`` 0.0002 m (a finger-part point counts as
     touching up to this distance); ``lift_distance`` 0.10 m in ``lift_time`` 0.4 s,
     ``hold_time`` 1.0 s; ``shake`` False (``shake_amplitude`` 0.02 m, ``shake_frequency``
-    2 Hz, ``shake_time`` 1.0 s); ``success_fraction`` 0.5; ``check_every`` 12 steps.
+    2 Hz, ``shake_time`` 1.0 s); ``table_clearance`` 0.01 m (above it the lifted part's
+    collision pair with the table is off); ``success_fraction`` 0.5; ``check_every`` 12 steps.
 
     Gripper drive: ``palm_force`` 300 N, ``gear_force`` 1000 N, ``flight_speed`` 5 m/s
     (sets the fingers' drive mass, :func:`sim.gripper_body.drive_mass`).
@@ -192,6 +197,7 @@ class TrialSettings:
     shake_amplitude: float = 0.02
     shake_frequency: float = 2.0
     shake_time: float = 1.0
+    table_clearance: float = 0.01
     success_fraction: float = 0.5
     check_every: int = 12
     palm_force: float = DEFAULT_PALM_FORCE
@@ -525,7 +531,7 @@ def _simulate(row: dict, body: PartBody, g: ParallelJawGripper, settled: dict,
     total = lift_steps + hold_steps + (s.steps(s.shake_time) if s.shake else 0)
     base = T_grasp[:3, 3]
     omega = 2.0 * math.pi * s.shake_frequency
-    lost, dropped_early = 0, False
+    lost, dropped_early, near_table = 0, False, True
     for k in range(1, total + 1):
         target = base.copy()
         target[2] += s.lift_distance * _smoothstep(min(1.0, k / lift_steps))
@@ -536,6 +542,9 @@ def _simulate(row: dict, body: PartBody, g: ParallelJawGripper, settled: dict,
         hand.move_position(target.tolist(), quat)
         hand.step()
         steps += 1
+        if (p.getAABB(part, physicsClientId=c)[0][2] <= s.table_clearance) != near_table:
+            near_table = not near_table  # the part-table pair only while it can touch
+            p.setCollisionFilterPair(part, plane, -1, -1, int(near_table), physicsClientId=c)
         if k % s.check_every == 0:
             lost = lost + 1 if min(hand.held) == 0 else 0
             if lost >= 2:
