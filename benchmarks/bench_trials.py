@@ -3,17 +3,20 @@
 Run by hand: ``OMP_NUM_THREADS=1 python benchmarks/bench_trials.py [--parts SPEC ...]
 [--grasps 40] [--cache DIR] [--threshold 0.05] [--shake] [--iterations 50]``.
 
-For each part (default: a 40 x 40 x 80 mm box, a built-in part and two shared parts) it
+For each part (default: a 40 x 40 x 80 mm box, the default built-in part and four shared
+parts, three of them with many coacd pieces) it
 
-1. loads the part and times :func:`sim.body.prepare_part_body` twice: the first call ("first
-   s") runs coacd (into a fresh temporary cache unless ``--cache`` is given), the second
-   ("cached s") reads the cache;
+1. loads the part and times :func:`sim.body.prepare_part_body` twice: the first call runs
+   coacd (into a fresh temporary cache unless ``--cache`` is given; "coacd s" wall and
+   "cpu s" process CPU), the second ("cached s") reads the cache;
 2. plans grasps on the unmasked part (an empty label, ``delete`` masking is then the identity)
    with :func:`planner.service.plan.plan_grasps`, franka_hand, up to ``--grasps`` per pose
    over the poses with probability >= 0.01, and keeps the first ``--grasps`` of them in pose
    order;
-3. runs :func:`sim.trial.run_trial` on each in this process (one DIRECT client) and reports
-   wall-clock and CPU trials per second, the mean steps per trial and the outcome counts.
+3. runs them as ``ppgp simulate`` does, in this process (one DIRECT client): each pose
+   settled once (:func:`sim.trial.settle_pose`), then :func:`sim.trial.run_trial` from the
+   settled pose, and reports wall-clock and CPU trials per second (settling included), the
+   mean steps per trial and the outcome counts.
 
 It prints wall-clock and process CPU rates: on a machine shared with other jobs the CPU rate is
 the fair one.
@@ -38,11 +41,12 @@ from planner.owner.stable_poses import compute_stable_poses
 from planner.owner.upload import build_package
 from planner.service.plan import PlanParams, plan_grasps
 from sim.body import DEFAULT_THRESHOLD, prepare_part_body
-from sim.trial import TrialSettings, run_trial
+from sim.trial import TrialSettings, run_trial, settle_pose
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "parts"
-DEFAULT_PARTS = ["box", "builtin:v_pulley", str(SHARED / "gello_franka_l6.stl"),
-                 str(SHARED / "tm_angle_block.stl")]
+DEFAULT_PARTS = ["box", "builtin:flange"] + [
+    str(SHARED / f"{name}.stl") for name in ("gello_franka_l6", "so101_motor_holder",
+                                             "ariac_pump_body", "tm_angle_block")]
 
 
 def _box(folder: Path) -> str:
@@ -69,8 +73,8 @@ def main() -> None:
     settings = TrialSettings(solver_iterations=args.iterations, shake=args.shake)
     print(f"solver iterations {settings.solver_iterations}, shake {settings.shake}, "
           f"cache {cache}")
-    print(f"{'part':26s} {'pieces':>6s} {'first s':>8s} {'cached s':>8s} {'trials':>6s} "
-          f"{'trials/s':>8s} {'cpu t/s':>7s} {'steps':>5s}  outcomes")
+    print(f"{'part':26s} {'pieces':>6s} {'coacd s':>8s} {'cpu s':>6s} {'cached s':>8s} "
+          f"{'trials':>6s} {'trials/s':>8s} {'cpu t/s':>7s} {'steps':>5s}  outcomes")
     try:
         for spec in args.parts:
             _bench(spec, scratch, cache, gripper, settings, args.grasps, args.threshold)
@@ -81,9 +85,9 @@ def main() -> None:
 def _bench(spec: str, scratch: Path, cache: Path, gripper, settings: TrialSettings,
            grasps: int, threshold: float) -> None:
     part = load_part(_box(scratch) if spec == "box" else spec)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     body = prepare_part_body(part, cache_dir=cache, threshold=threshold)
-    first = time.perf_counter() - t0
+    first, first_cpu = time.perf_counter() - t0, time.process_time() - c0
     t0 = time.perf_counter()
     body = prepare_part_body(part, cache_dir=cache, threshold=threshold)
     cached = time.perf_counter() - t0
@@ -99,15 +103,19 @@ def _bench(spec: str, scratch: Path, cache: Path, gripper, settings: TrialSettin
     outcomes: collections.Counter = collections.Counter()
     steps = 0
     wall, cpu = time.perf_counter(), time.process_time()
+    settled: dict = {}
     for i, (pose_id, T, grasp) in enumerate(jobs):
-        row = run_trial(body, gripper.to_dict(), pose_id, T, grasp, settings, seed=i)
+        if pose_id not in settled:
+            settled[pose_id] = settle_pose(body, T, settings)
+        row = run_trial(body, gripper.to_dict(), pose_id, T, grasp, settings, seed=i,
+                        settled=settled[pose_id])
         outcomes[row["outcome"]] += 1
         steps += row["steps"]
     wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
     summary = ", ".join(f"{k} {v}" for k, v in outcomes.most_common())
-    print(f"{part.name:26s} {body.pieces:6d} {first:8.2f} {cached:8.4f} {len(jobs):6d} "
-          f"{len(jobs) / wall:8.1f} {len(jobs) / cpu:7.1f} {steps / len(jobs):5.0f}  {summary}",
-          flush=True)
+    print(f"{part.name:26s} {body.pieces:6d} {first:8.2f} {first_cpu:6.1f} {cached:8.4f} "
+          f"{len(jobs):6d} {len(jobs) / wall:8.1f} {len(jobs) / cpu:7.1f} "
+          f"{steps / len(jobs):5.0f}  {summary}", flush=True)
 
 
 if __name__ == "__main__":

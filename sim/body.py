@@ -70,12 +70,15 @@ FORMAT = "ppgp.part_body/1"
 DEFAULT_DENSITY = 1200.0
 """kg/m^3: a filled engineering plastic (PA, POM, ABS are 1000-1450)."""
 
-DEFAULT_THRESHOLD = 0.05
-"""coacd concavity threshold (coacd's default): smaller gives more, tighter pieces. It decides
-how well bores and slots are represented: on builtin:flange (fingers going into the centre
-bore) 0.05 gave 35 pieces and 19-21 of 40 planned grasps lifted (the rest touch hull pieces
-that fill the bore), 0.02 gave 60 pieces and 37-38 lifted, with coacd 34 s against 38-81 s
-and 28 against 13 trials/s."""
+DEFAULT_THRESHOLD = 0.02
+"""coacd concavity threshold: smaller gives more, tighter pieces. It decides how well bores,
+slots and fins are represented, and how far the pieces bulge past the true surface (README,
+"Simulation"). Measured on grasps planned on the unmasked part (franka_hand): builtin:flange
+(fingers into the centre bore) lifted 42 of 80 at 0.05 (34 pieces; 38 approach collisions
+with pieces filling the bore) and 73 at 0.02 (66 pieces); ariac_pump_body 39 of 56 at 0.05
+(40 pieces, 17 approach collisions against pieces bulging 0.35-2.4 mm past the true surface)
+and 53 at 0.02 (191 pieces, 3 collisions, 0.1-0.7 mm). Capping the pieces instead
+(``max_convex_hull`` 80 at 0.02) undid it: 13 of 56 lifted, bulges of 1-5 mm."""
 
 DEFAULT_MU = 0.5
 """Effective part friction coefficient (Dex-Net's mean, DESIGN.md)."""
@@ -90,9 +93,13 @@ PIECE_SHRINK = 0.001
 """m: each coacd piece is shrunk by PyBullet's collision margin of URDF meshes (module
 docstring, "Contacts")."""
 
-# coacd parameters other than threshold and seed; part of the cache key
-_COACD_PARAMS = {"max_convex_hull": -1, "preprocess_mode": "auto", "resolution": 2000,
-                 "mcts_nodes": 20, "mcts_iterations": 150, "mcts_max_depth": 3, "merge": True}
+_COACD_PARAMS = {"max_convex_hull": -1, "preprocess_mode": "auto", "resolution": 1000,
+                 "mcts_nodes": 20, "mcts_iterations": 50, "mcts_max_depth": 2, "merge": True}
+"""coacd parameters other than threshold and seed (part of the cache key). coacd's defaults
+are resolution 2000, mcts_iterations 150, mcts_max_depth 3, which took 27 s on
+builtin:flange at threshold 0.05. At 0.02 (CPU seconds, one core): iterations 50 alone 19.5 s
+(60 pieces, 72 of 80 planned grasps lifted), these 11.8 s (66 pieces, 73 lifted); 4.5-12 s
+on seven of the ten built-in parts (README, "Simulation")."""
 
 
 @dataclass(frozen=True)
@@ -303,7 +310,7 @@ def prepare_part_body(part, cache_dir: str | os.PathLike | None = None,
     if not (isinstance(density, (int, float)) and math.isfinite(density) and density > 0):
         raise PpgpError(f"density {density!r}: give a positive density in kg/m^3 (e.g. 1200)")
     if not (isinstance(threshold, (int, float)) and 0.0 < threshold <= 1.0):
-        raise PpgpError(f"coacd threshold {threshold!r}: give a number in (0, 1] (e.g. 0.05)")
+        raise PpgpError(f"coacd threshold {threshold!r}: give a number in (0, 1] (e.g. 0.02)")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise PpgpError(f"coacd seed {seed!r}: give an integer >= 0")
     root = cache_root(cache_dir)
