@@ -89,8 +89,8 @@ nested $PARTS/odri_stand_attachment.stl odri_stand_attachment \
     "--box -20.1 -20.1 -12.01 20.1 20.1 -11.99"
 
 # ---- ci: built-in parts, their named features ----------------------------------------------
-# shaft: the keyway; valve_body: the through flow port
-label builtin:shaft builtin_shaft --feature keyway
+# flange: the bolt circle, then bolt circle + centre bore (nested); valve_body: the flow port
+nested builtin:flange builtin_flange "--feature bolt_circle" "--feature centre_bore"
 label builtin:valve_body builtin_valve_body --feature flow_port
 
 if [[ "$out" != campaigns/labels ]]; then

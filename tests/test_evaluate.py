@@ -8,24 +8,23 @@ import pytest
 
 from planner.owner.builtin import DEFAULT_PART
 from sim.evaluation.evaluate import TAUS, UNMASKED
+from tests.conftest import REPO
 from tests.helpers import run_cli
 
 METHODS = ("delete", "bbox", "hull")
 
 
+CAMPAIGN = REPO / "campaigns" / "ci.toml"
+BASELINE = REPO / "campaigns" / "ci-baseline.json"
+
+
 @pytest.fixture(scope="module")
 def campaign(tmp_path_factory, coacd_cache):
-    """A nested flange campaign run twice into the same folder (the second run resumes)."""
+    """The CI campaign (campaigns/ci.toml) run twice into the same folder: the second run
+    resumes."""
     folder = tmp_path_factory.mktemp("campaign")
-    for name, features in (("one", ["bolt_circle"]), ("two", ["bolt_circle", "centre_bore"])):
-        args = [a for f in features for a in ("--feature", f)]
-        assert run_cli("label", "builtin:flange", *args, "-o", folder / f"{name}.json"
-                       ).exit_code == 0
-    (folder / "c.toml").write_text(
-        'name = "tiny"\n[defaults]\nn = 1000\nsim_grasps = 2\nexecutable_sample = 2000\n'
-        '[[part]]\nname = "flange"\nfile = "builtin:flange"\nunits = "m"\n'
-        'labels = ["one.json", "two.json"]\n')
-    command = ("evaluate", folder / "c.toml", "--cache", coacd_cache, "-o", folder / "report")
+    command = ("evaluate", CAMPAIGN, "--workers", "2", "--cache", coacd_cache,
+               "-o", folder / "report")
     first = run_cli(*command)
     assert first.exit_code == 0, first.stderr
     metrics_bytes = (folder / "report" / "metrics.json").read_bytes()
@@ -53,21 +52,24 @@ def test_supersets_never_collide_with_the_true_part_and_coverage_is_a_fraction(c
     m = campaign["metrics"]
     assert m["format"] == "ppgp.metrics/1"
     assert list(m["table1"]) == [UNMASKED, *METHODS]
-    (part,) = m["per_part"]
+    assert [p["name"] for p in m["per_part"]] == ["flange", "valve_body"]
+    for part in m["per_part"]:
+        for method in (UNMASKED, "bbox", "hull"):
+            row = part["methods"][method]
+            assert row["grasps"] > 0
+            assert row["collision_true"] == 0
+        for method, row in part["methods"].items():
+            assert 0.0 <= row["coverage_top_pose"] <= 1.0
+            assert row["trials"] == min(5, row["grasps"])
+            assert sum(row["outcomes"].values()) == row["trials"]
+            assert [p["pose_id"] for p in row["coverage_poses"]][0] == part["top_pose"]
+        assert part["methods"][UNMASKED]["similarity"] is None
+        assert all(0.0 < part["methods"][x]["similarity"] <= 1.0 for x in METHODS)
+        assert 0.0 <= part["executable_sample_stability"] <= 1.0
     for method in (UNMASKED, "bbox", "hull"):
-        row = part["methods"][method]
-        assert row["grasps"] > 0
-        assert row["collision_true"] == 0 and m["table1"][method]["pct_collision_true"] == 0.0
-    for method, row in part["methods"].items():
-        assert 0.0 <= row["coverage_top_pose"] <= 1.0
-        assert row["trials"] == min(2, row["grasps"])
-        assert sum(row["outcomes"].values()) == row["trials"]
-        assert [p["pose_id"] for p in row["coverage_poses"]][0] == part["top_pose"]
-    assert part["methods"][UNMASKED]["similarity"] is None
-    assert all(0.0 < part["methods"][x]["similarity"] <= 1.0 for x in METHODS)
-    trials = sum(row["trials"] for row in part["methods"].values())
+        assert m["table1"][method]["pct_collision_true"] == 0.0
+    trials = sum(row["trials"] for part in m["per_part"] for row in part["methods"].values())
     assert m["calibration"]["trials"] == trials
-    assert 0.0 <= part["executable_sample_stability"] <= 1.0
 
 
 def test_figure6_series_follow_the_nested_labels_and_tau(campaign):
@@ -75,8 +77,9 @@ def test_figure6_series_follow_the_nested_labels_and_tau(campaign):
     (privacy,) = m["figure6"]["privacy_coverage"]
     gammas = [p["gamma"] for p in privacy["points"]]
     assert gammas[0] == 0.0 and gammas == sorted(gammas) and len(gammas) == 3
-    assert privacy["points"][0]["coverage"] == m["per_part"][0]["methods"][UNMASKED][
-        "coverage_top_pose"]
+    flange = m["per_part"][0]["methods"]
+    assert privacy["points"][0]["coverage"] == flange[UNMASKED]["coverage_top_pose"]
+    assert privacy["points"][1]["coverage"] == flange["hull"]["coverage_top_pose"]
     (robust,) = m["figure6"]["robustness_coverage"]
     assert [p["tau"] for p in robust["points"]] == list(TAUS)
     # the flange's top pose has fewer executable grasps than n, so every plan walked all
@@ -87,10 +90,14 @@ def test_figure6_series_follow_the_nested_labels_and_tau(campaign):
     assert coverage[-1] == 0.0  # P_F > 1 is impossible: no grasp, no coverage
 
 
-def test_the_report_passes_its_own_regression_gate(campaign):
+def test_the_ci_campaign_meets_its_committed_baseline(campaign):
     metrics = campaign["report"] / "metrics.json"
-    result = run_cli("regress", metrics, "--baseline", metrics)
+    # 5 trials per method: a tolerance of 0.2 lets one trial in five flip (a machine whose
+    # floating point differs in the last bits); coverage is held as tightly
+    result = run_cli("regress", metrics, "--baseline", BASELINE, "--tolerance", "0.2")
     assert result.exit_code == 0, result.stdout
+    baseline = json.loads(BASELINE.read_text())
+    assert baseline["campaign"] == campaign["metrics"]["campaign"]
     worse = json.loads(metrics.read_text())
     worse["per_part"][0]["methods"]["hull"]["lift_success"] = -1.0
     path = campaign["folder"] / "worse.json"
