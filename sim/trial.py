@@ -57,11 +57,13 @@ Trial, in order
 6. Lift ``lift_distance`` (0.10 m) in ``lift_time`` (0.4 s, smooth-step profile), hold
    ``hold_time`` (1 s), then if ``shake``: the palm target offset by
    ``shake_amplitude * sin(2 pi shake_frequency t)`` (0.02 m, 2 Hz) along world x and z at
-   once for ``shake_time`` (1 s; peak acceleration 3.2 m/s^2 per axis). While the part's
-   bounding box is more than ``table_clearance`` (0.01 m) above the table, its collision
-   pair with the table is switched off (PyBullet otherwise tests every coacd piece against
-   the infinite plane in every step, 15 % of a trial on a 191-piece part; nothing within
-   reach of one step is lost: 1 cm in a step is 2.4 m/s). Every
+   once for ``shake_time`` (1 s; peak acceleration 3.2 m/s^2 per axis). While the bounding
+   boxes of the part and of the gripper's links are all more than ``table_clearance``
+   (0.01 m) above the table, the table collides with nothing (its collision mask is 0:
+   PyBullet otherwise tests every coacd piece against the infinite plane in every step, 15 %
+   of a trial on a 191-piece part; nothing within reach of one step is lost, 1 cm in a step
+   is 2.4 m/s). The mask, not ``setCollisionFilterPair``, which also threw away the
+   finger-part contacts and their friction anchors (6 more drops in 120 trials). Every
    ``check_every`` (12) steps the finger-part contacts are read; none at two checks in a row
    ends the trial early as ``dropped``.
 7. Outcome: ``success`` if at the end both fingers touch the part and its centre of mass rose
@@ -167,8 +169,8 @@ class TrialSettings:
     ``squeeze_ramp`` 0.1 s, ``contact_distance`` 0.0002 m (a finger-part point counts as
     touching up to this distance); ``lift_distance`` 0.10 m in ``lift_time`` 0.4 s,
     ``hold_time`` 1.0 s; ``shake`` False (``shake_amplitude`` 0.02 m, ``shake_frequency``
-    2 Hz, ``shake_time`` 1.0 s); ``table_clearance`` 0.01 m (above it the lifted part's
-    collision pair with the table is off); ``success_fraction`` 0.5; ``check_every`` 12 steps.
+    2 Hz, ``shake_time`` 1.0 s); ``table_clearance`` 0.01 m (with part and gripper
+    above it during lift and hold, the table collides with nothing); ``success_fraction`` 0.5; ``check_every`` 12 steps.
 
     Gripper drive: ``palm_force`` 300 N, ``gear_force`` 1000 N, ``flight_speed`` 5 m/s
     (sets the fingers' drive mass, :func:`sim.gripper_body.drive_mass`).
@@ -555,9 +557,12 @@ def _simulate(row: dict, body: PartBody, g: ParallelJawGripper, settled: dict,
         hand.move_position(target.tolist(), quat)
         hand.step()
         steps += 1
-        if (p.getAABB(part, physicsClientId=c)[0][2] <= s.table_clearance) != near_table:
-            near_table = not near_table  # the part-table pair only while it can touch
-            p.setCollisionFilterPair(part, plane, -1, -1, int(near_table), physicsClientId=c)
+        low = min(p.getAABB(uid, link, physicsClientId=c)[0][2]
+                  for uid, link in ((part, -1), (hand.uid, -1), (hand.uid, 0), (hand.uid, 1)))
+        if (low <= s.table_clearance) != near_table:
+            near_table = not near_table  # the table collides only while something can touch it
+            p.setCollisionFilterGroupMask(plane, -1, 1, -1 if near_table else 0,
+                                          physicsClientId=c)
         if k % s.check_every == 0:
             lost = lost + 1 if min(hand.held) == 0 else 0
             if lost >= 2:
