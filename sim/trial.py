@@ -59,11 +59,12 @@ Trial, in order
    ``shake_amplitude * sin(2 pi shake_frequency t)`` (0.02 m, 2 Hz) along world x and z at
    once for ``shake_time`` (1 s; peak acceleration 3.2 m/s^2 per axis). While the bounding
    boxes of the part and of the gripper's links are all more than ``table_clearance``
-   (0.01 m) above the table, the table collides with nothing (its collision mask is 0:
-   PyBullet otherwise tests every coacd piece against the infinite plane in every step, 15 %
-   of a trial on a 191-piece part; nothing within reach of one step is lost, 1 cm in a step
-   is 2.4 m/s). The mask, not ``setCollisionFilterPair``, which also threw away the
-   finger-part contacts and their friction anchors (6 more drops in 120 trials). Every
+   (0.01 m) above the table, the table is taken out of the world (and put back, the same,
+   when one comes lower): PyBullet otherwise tests every coacd piece against the infinite
+   plane in every step, 15 % of a trial on a 191-piece part, and nothing within reach of one
+   step is lost (1 cm in a step is 2.4 m/s). Removing the body keeps the finger-part
+   contacts; ``setCollisionFilterPair`` threw them away with their friction anchors (6 more
+   drops in 120 trials) and a collision mask did not drop the existing pair. Every
    ``check_every`` (12) steps the finger-part contacts are read; none at two checks in a row
    ends the trial early as ``dropped``.
 7. Outcome: ``success`` if at the end both fingers touch the part and its centre of mass rose
@@ -170,7 +171,7 @@ class TrialSettings:
     touching up to this distance); ``lift_distance`` 0.10 m in ``lift_time`` 0.4 s,
     ``hold_time`` 1.0 s; ``shake`` False (``shake_amplitude`` 0.02 m, ``shake_frequency``
     2 Hz, ``shake_time`` 1.0 s); ``table_clearance`` 0.01 m (with part and gripper
-    above it during lift and hold, the table collides with nothing); ``success_fraction`` 0.5; ``check_every`` 12 steps.
+    above it during lift and hold, the table is out of the world); ``success_fraction`` 0.5; ``check_every`` 12 steps.
 
     Gripper drive: ``palm_force`` 300 N, ``gear_force`` 1000 N, ``flight_speed`` 5 m/s
     (sets the fingers' drive mass, :func:`sim.gripper_body.drive_mass`).
@@ -272,6 +273,11 @@ def _new_scene(settings: TrialSettings) -> tuple[int, int]:
     p.setPhysicsEngineParameter(fixedTimeStep=settings.time_step,
                                 numSolverIterations=settings.solver_iterations, numSubSteps=0,
                                 deterministicOverlappingPairs=1, physicsClientId=c)
+    return c, _add_table(c, settings)
+
+
+def _add_table(c: int, settings: TrialSettings) -> int:
+    """The static plane z = 0 (a rigid body) with the table's friction; its body id."""
     shape = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=c)
     plane = p.createMultiBody(0, shape, useMaximalCoordinates=True, physicsClientId=c)
     # Bullet combines rolling friction as rf_a * mu_b + mu_a * rf_b: set on the table only, the
@@ -279,7 +285,7 @@ def _new_scene(settings: TrialSettings) -> tuple[int, int]:
     rolling = settings.table_rolling / settings.mu if settings.mu > 0 else 0.0
     p.changeDynamics(plane, -1, lateralFriction=settings.table_friction,
                      rollingFriction=rolling, physicsClientId=c)
-    return c, plane
+    return plane
 
 
 def _state(c: int, uid: int) -> np.ndarray:
@@ -546,7 +552,7 @@ def _simulate(row: dict, body: PartBody, g: ParallelJawGripper, settled: dict,
     total = lift_steps + hold_steps + (s.steps(s.shake_time) if s.shake else 0)
     base = T_grasp[:3, 3]
     omega = 2.0 * math.pi * s.shake_frequency
-    lost, dropped_early, near_table = 0, False, True
+    lost, dropped_early, table = 0, False, plane
     for k in range(1, total + 1):
         target = base.copy()
         target[2] += s.lift_distance * _smoothstep(min(1.0, k / lift_steps))
@@ -559,10 +565,11 @@ def _simulate(row: dict, body: PartBody, g: ParallelJawGripper, settled: dict,
         steps += 1
         low = min(p.getAABB(uid, link, physicsClientId=c)[0][2]
                   for uid, link in ((part, -1), (hand.uid, -1), (hand.uid, 0), (hand.uid, 1)))
-        if (low <= s.table_clearance) != near_table:
-            near_table = not near_table  # the table collides only while something can touch it
-            p.setCollisionFilterGroupMask(plane, -1, 1, -1 if near_table else 0,
-                                          physicsClientId=c)
+        if table is not None and low > s.table_clearance:  # the table only while in reach
+            p.removeBody(table, physicsClientId=c)
+            table = None
+        elif table is None and low <= s.table_clearance:
+            table = _add_table(c, s)
         if k % s.check_every == 0:
             lost = lost + 1 if min(hand.held) == 0 else 0
             if lost >= 2:
