@@ -86,23 +86,24 @@ lifted), ``contacts_end`` (finger-part contact points at the end), ``steps`` (si
 runs).
 
 Speed (``benchmarks/bench_trials.py``, one core, process CPU, 50 solver iterations, 240 Hz,
-franka_hand, 40 planned grasps each, each pose settled once): about 430-450 steps for a lifted
-grasp. At the default coacd threshold 0.02: 43 trials/s on a 1-piece box, 24.5 on
-builtin:flange (66 pieces), 9.5 on gello_franka_l6 (111), 9.1 on so101_motor_holder (176),
-11.7 on ariac_pump_body (201), 4.3 on tm_angle_block (314); at threshold 0.05 12.4 on
-so101_motor_holder (80 pieces; 6.8 before the changes below with 84) and 11.4 on
+franka_hand, 40 planned grasps each, each pose settled once): about 400-450 steps for a lifted
+grasp. At the default coacd threshold 0.02: 43 trials/s on a 1-piece box, 18.4 on
+builtin:flange (66 pieces), 8.4 on gello_franka_l6 (111), 9.0 on so101_motor_holder (176),
+10.7 on ariac_pump_body (201), 4.1 on tm_angle_block (314); at threshold 0.05 12.4 on
+so101_motor_holder (80 pieces; 6.8 before the changes below with 84) and 11.2 on
 tm_angle_block (90). A step costs about 10 us per contact point between gripper and part at
 50 iterations (Bullet's multibody solver: 46 points in the hold on tm_angle_block's 314
-pieces, 6 on a 16-piece part) and loading the part about 0.13 ms per piece, so the cost
+pieces, 6 on a 16-piece part) and loading the part about 0.3 ms per piece, so the cost
 follows the pieces the fingers touch. What was taken out, measured on so101_motor_holder
-(84 pieces): settling in every trial (now once per pose), stepping the free stretch of the
-approach (half of the approach steps), the part and the table as multibodies (rigid bodies
-now: 10 % faster), visual shapes (3 ms a load), and the lifted part's tests against the
-infinite table plane (7.4 to 8.9 trials/s on a 191-piece part). Outcomes against the
-harness before: so101_motor_holder 40 of 40 the same; gello_franka_l6 118 of 120 lifted
-against 117 (3 changed, marginal squeezes on its 3 mm walls); ariac_pump_body 2 of 40
-approach collisions became lifts; gello_xarm7_l4 12 of 40 changed, where a 10 um nudge of
-the gripper alone changes 9 (its grasps are chaotic).
+(84 pieces) unless said: settling in every trial (now once per pose), stepping the free
+stretch of the approach (half of the approach steps), the part and the table as multibodies
+(rigid bodies now: 10 % faster), visual shapes (3 ms a load), and the lifted part's tests
+against the infinite table plane (8.7 to 9.8 trials/s on ariac_pump_body's 201 pieces, same
+outcomes). Outcomes against the harness before: so101_motor_holder 40 of 40 the same;
+gello_franka_l6 118 of 120 lifted against 117; odri_camera_mount 109 of 120 against 115 (the
+old harness with the gripper moved by 10-100 um: 112-115; each change alone: 112-113);
+ariac_pump_body 2 of 40 approach collisions became lifts; gello_xarm7_l4 12 of 40 changed,
+where a 10 um nudge of the gripper alone changes 9 (its grasps are chaotic).
 
 Clients: one DIRECT client per process, created on first use inside that process (a new one
 after a fork), reset at every trial. Nothing is created at import, so spawn-started workers
