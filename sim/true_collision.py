@@ -12,8 +12,13 @@ package is the true part) planner and truth agree by construction. The gripper s
 ``min(width + clearance, max_opening)`` and its boxes are swept back along the approach by
 ``backoff``, exactly as when planning.
 
-``collides = mesh_collision | inside``: a swept box crosses the true surface, or a box centre
-lies inside the true solid. The table is not the part, so the checker runs without a table
+``collides = mesh_collision | inside``: a swept box takes in more than :data:`TOLERANCE`
+(0.1 mm) of the true surface, or a box centre lies inside the true solid. The tolerance is
+there because masking itself moves public faces by micrometres where they meet the mask (the
+replacement solids are grown 10 um and the seams merged): on koch_gripper_moving, two hull-plan
+grasps of 1000 touched the true surface 4-6 um inside a finger box where the masked surface
+they were planned on is free. Such a graze is no collision for a real gripper (PyBullet's own
+contact margin is 1 mm); a finger through hidden geometry goes millimetres deep. The table is not the part, so the checker runs without a table
 (``T_table_part=None``: no table and no from-below test). A grasp wider than the gripper opens (which a planner
 never returns either) is checked at the full opening: its fingers then stand inside the
 part's width.
@@ -25,6 +30,9 @@ import numpy as np
 
 from grippers import ParallelJawGripper
 from planner.service.collision import DEFAULT_BACKOFF, DEFAULT_CLEARANCE, CollisionChecker
+
+TOLERANCE = 1e-4
+"""m: how far the true surface may reach into a gripper box before it is a collision."""
 
 class TrueCollision:
     """Collision of planned gripper poses with the TRUE part (see the module docstring).
@@ -38,7 +46,7 @@ class TrueCollision:
                  backoff: float = DEFAULT_BACKOFF, clearance: float = DEFAULT_CLEARANCE) -> None:
         self.gripper = gripper
         self._checker = CollisionChecker(vertices, faces, gripper, backoff=backoff,
-                                         clearance=clearance)
+                                         clearance=clearance, box_margin=TOLERANCE)
 
     @classmethod
     def for_part(cls, part, gripper: ParallelJawGripper, backoff: float = DEFAULT_BACKOFF,

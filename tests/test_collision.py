@@ -10,6 +10,7 @@ import pytest
 import trimesh
 
 from grippers import box_corners, collision_boxes, fcl_collision_objects, load_gripper
+from planner.errors import PpgpError
 from planner.owner.part import load_part
 from planner.owner.stable_poses import compute_stable_poses
 from planner.service.collision import FLAG_NAMES, CollisionChecker, points_inside
@@ -313,3 +314,34 @@ def test_rejection_counts_add_up():
     assert counts["from_below"] == np.count_nonzero(~result.too_wide[:100])
     assert counts["too_wide"] == np.count_nonzero(widths > g.max_opening)
     assert all(counts[k] > 0 for k in ("too_wide", "table_collision", "mesh_collision", "free"))
+
+
+@pytest.mark.parametrize("depth, margin, collides", [
+    (5e-5, 0.0, True),     # an exact test sees a 50 um graze
+    (5e-5, 1e-4, False),   # a 0.1 mm margin lets it pass
+    (5e-4, 1e-4, True),    # 0.5 mm into a finger is a collision either way
+    (-5e-5, 0.0, False),   # 50 um clear
+])
+def test_box_margin_is_how_deep_the_mesh_may_reach_into_a_box(depth, margin, collides):
+    """A slab in front of the fingertips (gripper frame = part frame, approach +z) whose near
+    face lies ``depth`` inside the finger boxes: only the fingers can touch it."""
+    hand = load_gripper("franka_hand")
+    extents, transforms = collision_boxes(hand, hand.max_opening, sweep=0.0)
+    tip = (transforms[1:, 2, 3] + extents[1:, 2] / 2).max()  # fingertips: largest z
+    slab = box_mesh((0.3, 0.3, 0.01), (0.0, 0.0, tip - depth + 0.005))
+    checker = CollisionChecker(slab.vertices, slab.faces, hand, backoff=0.0, clearance=0.0,
+                               box_margin=margin)
+    result = checker.check(np.eye(4)[None], np.array([hand.max_opening]), None)
+    assert not result.inside[0]
+    assert bool(result.mesh_collision[0]) == collides
+
+
+def test_a_box_margin_wider_than_a_box_is_refused():
+    hand = load_gripper("franka_hand")
+    with pytest.raises(PpgpError, match="box_margin"):
+        CollisionChecker(*_unit_cube(), hand, box_margin=0.05)
+
+
+def _unit_cube():
+    cube = box_mesh((0.05, 0.05, 0.05))
+    return cube.vertices, cube.faces

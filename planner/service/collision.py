@@ -131,6 +131,10 @@ class CollisionChecker:
     backoff : float, approach distance checked (m), >= 0
     clearance : float, jaw opening beyond the grasp width (m), >= 0
     table_tolerance : float, allowed penetration of the table plane (m), >= 0
+    box_margin : float, every gripper box shrunk by this much on each side (m), >= 0: the
+        mesh must reach more than ``box_margin`` into a box to collide with it (the planner
+        uses 0, an exact test; the true-part check allows the micrometre grazes that masking
+        itself causes, :mod:`sim.true_collision`)
     """
 
     def __init__(
@@ -141,9 +145,11 @@ class CollisionChecker:
         backoff: float = DEFAULT_BACKOFF,
         clearance: float = DEFAULT_CLEARANCE,
         table_tolerance: float = DEFAULT_TABLE_TOLERANCE,
+        box_margin: float = 0.0,
     ) -> None:
         for name, value in (
-            ("backoff", backoff), ("clearance", clearance), ("table_tolerance", table_tolerance)
+            ("backoff", backoff), ("clearance", clearance), ("table_tolerance", table_tolerance),
+            ("box_margin", box_margin),
         ):
             if not (math.isfinite(value) and 0.0 <= value <= 1.0):
                 raise PpgpError(f"collision {name} must be a distance in [0, 1] m (got {value})")
@@ -166,6 +172,10 @@ class CollisionChecker:
         self._lo, self._hi = used.min(axis=0), used.max(axis=0)
 
         extents, transforms = collision_boxes(gripper, 0.0, sweep=self.backoff)
+        if np.any(extents <= 2.0 * box_margin):
+            raise PpgpError(f"collision box_margin {box_margin} m is more than half a gripper "
+                            f"box ({extents.min():.4g} m across)")
+        extents = extents - 2.0 * box_margin
         self._half = extents / 2.0  # (3, 3) swept box half-sizes
         self._centres = transforms[:, :3, 3]  # (3, 3) swept box centres at opening 0
         self._boxes = fcl_collision_objects(extents, transforms)
