@@ -267,3 +267,11 @@ def test_findings_with_missing_numbers_do_not_hold():
     assert "pct_collision_true of delete" in found["delete_collides"]["reason"]
     assert "pct_collision_true of bbox" in found["supersets_do_not_collide"]["reason"]
     assert "mean_coverage of bbox" in found["hull_covers_more_than_bbox"]["reason"]
+
+
+def test_a_tiny_collision_share_is_not_printed_as_zero():
+    table = _table(3.2, 0.02, 0.0, 0.5, 0.6)
+    table["bbox"]["grasps"] = 10000
+    found = findings(table)
+    assert not found["supersets_do_not_collide"]["holds"]
+    assert "2 of 10000, 0.02 % (bbox)" in found["supersets_do_not_collide"]["reason"]

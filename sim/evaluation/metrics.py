@@ -276,19 +276,25 @@ def findings(table: Mapping) -> dict:
         return table.get(method, {}).get(key)
 
     delete, bbox, hull = (get(m, "pct_collision_true") for m in ("delete", "bbox", "hull"))
+
+    def share(method: str, pct: float) -> str:  # counts too: 2 of 9000 is not "0.0 %"
+        grasps = get(method, "grasps")
+        count = "" if grasps is None else f"{round(pct * grasps / 100)} of {grasps}, "
+        return f"{count}{pct:.2g} %"
+
     cover_bbox, cover_hull = get("bbox", "mean_coverage"), get("hull", "mean_coverage")
     return {
         "delete_collides": _finding(
             "deleting the private zone lets planned grasps collide with the true part",
             {"pct_collision_true of delete": delete}, lambda: delete > 0,
-            lambda: f"{delete:.1f} % of the grasps planned on delete packages collide with "
-                    f"the true part (paper: 6.9 %)."),
+            lambda: f"{share('delete', delete)} of the grasps planned on delete packages "
+                    f"collide with the true part (paper: 6.9 %)."),
         "supersets_do_not_collide": _finding(
             "bbox and hull masks (supersets of the part) give no grasps in collision",
             {"pct_collision_true of bbox": bbox, "pct_collision_true of hull": hull},
             lambda: bbox == 0 and hull == 0,
-            lambda: f"{bbox:.1f} % (bbox) and {hull:.1f} % (hull) of the planned grasps "
-                    f"collide with the true part (paper: 0.0 % and 0.0 %)."),
+            lambda: f"{share('bbox', bbox)} (bbox) and {share('hull', hull)} (hull) of the "
+                    f"planned grasps collide with the true part (paper: 0.0 % and 0.0 %)."),
         "hull_covers_more_than_bbox": _finding(
             "hull masking keeps more coverage than bbox masking",
             {"mean_coverage of hull": cover_hull, "mean_coverage of bbox": cover_bbox},
