@@ -32,15 +32,23 @@ def campaign(tmp_path_factory, coacd_cache):
     stamp = executable.stat().st_mtime_ns
     second = run_cli(*command)
     assert second.exit_code == 0, second.stderr
+    second_bytes = (folder / "report" / "metrics.json").read_bytes()
+    # trial logs are in completion order, which depends on the workers: reversed, the report
+    # must not change
+    for log in (folder / "report" / "work").glob("*/*.trials.jsonl"):
+        log.write_text("".join(reversed(log.read_text().splitlines(keepends=True))))
+    third = run_cli(*command)
+    assert third.exit_code == 0, third.stderr
     return {"folder": folder, "report": folder / "report", "first": first, "second": second,
             "metrics": json.loads(metrics_bytes), "metrics_bytes": metrics_bytes,
+            "rerun_bytes": (second_bytes, (folder / "report" / "metrics.json").read_bytes()),
             "executable_reused": executable.stat().st_mtime_ns == stamp}
 
 
 def test_a_rerun_reuses_the_stages_and_gives_the_same_bytes(campaign):
     report = campaign["report"]
     assert campaign["executable_reused"]
-    assert (report / "metrics.json").read_bytes() == campaign["metrics_bytes"]
+    assert campaign["rerun_bytes"] == (campaign["metrics_bytes"],) * 2
     for name in ("index.html", "summary.md", "table1.csv", "per_part.csv", "calibration.csv",
                  "figure7_flange.png", "figure6_privacy.png", "figure6_robustness.png",
                  "calibration.png", "timings.json"):

@@ -250,9 +250,12 @@ class _PartEvaluation:
                        workers=self.options.workers, seed=self.options.seed,
                        cache_dir=self.options.cache_dir, density=self.settings.density,
                        progress=self.options.progress)
-        self.trials.extend((float(r["p_f"]), r["outcome"] == "success") for r in run.rows
+        # the log is in completion order, which varies with the workers: sort, so that sums
+        # over trials (the calibration) come out the same to the last bit
+        rows = sorted(run.rows, key=lambda r: (r["pose_id"], r["grasp_id"]))
+        self.trials.extend((float(r["p_f"]), r["outcome"] == "success") for r in rows
                            if r["outcome"] != "sim_error")
-        return run.rows
+        return rows
 
     # ----------------------------------------------------------------- Figure 6
 
