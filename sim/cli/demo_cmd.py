@@ -22,7 +22,7 @@ from planner.owner.labels import labels_document, make_labels
 from planner.owner.pose_file import poses_document
 from planner.owner.stable_poses import compute_stable_poses
 from sim.cli.app import main, say
-from sim.cli.options import open_part
+from sim.cli.options import cache_option, open_part
 from sim.cli.plan_cmd import gripper_option
 from sim.cli.progress import progress_bar
 from sim.evaluation.campaign import one_part_campaign
@@ -40,9 +40,7 @@ from sim.evaluation.evaluate import RunOptions, evaluate
 @click.option("--workers", type=click.IntRange(min=1), default=2, show_default=True,
               help="Processes for planning and simulation (results do not depend on it).")
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
-@click.option("--cache", "cache_dir", type=click.Path(file_okay=False), default=None,
-              help="Folder caching convex decompositions  [default: $PPGP_CACHE, else "
-                   "~/.cache/ppgp].")
+@cache_option
 @click.option("-o", "--output", "folder", type=click.Path(file_okay=False), default="ppgp-demo",
               show_default=True, help="Folder for the demo's files.")
 def demo_command(part_name, gripper, n, sim_grasps, workers, seed, cache_dir, folder):

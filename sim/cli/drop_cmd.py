@@ -8,8 +8,13 @@ import click
 
 from planner.jsonio import write_json_atomic
 from sim.cli.app import main, say
-from sim.cli.options import PART_HELP, open_part, part_options
-from sim.cli.simulate_cmd import coacd_threshold_option
+from sim.cli.options import (
+    PART_HELP,
+    cache_option,
+    coacd_threshold_option,
+    open_part,
+    part_options,
+)
 
 TOP_POSES = 8
 """How many poses the summary lists (most probable first)."""
@@ -33,9 +38,7 @@ TOP_POSES = 8
                    "normal for the drop to count for that pose.")
 @click.option("--density", type=float, default=1200.0, show_default=True,
               help="Density (kg/m^3) of the simulated part.")
-@click.option("--cache", "cache_dir", type=click.Path(file_okay=False), default=None,
-              help="Cache folder of the convex decomposition (default $PPGP_CACHE or "
-                   "~/.cache/ppgp).")
+@cache_option
 @coacd_threshold_option
 @click.option("-o", "--output", type=click.Path(dir_okay=False), required=True,
               help="Where to write drops.json (format ppgp.drops/1, see README).")

@@ -5,6 +5,7 @@ from __future__ import annotations
 import click
 
 from sim.cli.app import main, say
+from sim.cli.options import cache_option
 from sim.cli.progress import progress_bar
 from sim.evaluation.campaign import UNITS, one_part_campaign, read_campaign
 from sim.evaluation.evaluate import RunOptions, evaluate
@@ -28,9 +29,7 @@ from sim.simulate import WorkerCrashed
 @click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True,
               help="Processes for planning and simulation (results do not depend on it).")
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
-@click.option("--cache", "cache_dir", type=click.Path(file_okay=False), default=None,
-              help="Folder caching convex decompositions  [default: $PPGP_CACHE, else "
-                   "~/.cache/ppgp].")
+@cache_option
 @click.option("-o", "--output", type=click.Path(file_okay=False), required=True,
               help="Report folder (resumed if it holds an earlier run of the same campaign).")
 def evaluate_command(campaign_file, part, units, labels, n, sim_grasps, workers, seed,

@@ -6,6 +6,7 @@ import click
 
 from planner.owner.part import DEFAULT_MAX_FACES, Part, load_part
 from planner.owner.units import UNIT_CHOICES
+from sim.body import DEFAULT_THRESHOLD
 from sim.cli.app import say
 
 PART_HELP = "PART is a mesh file (STL, OBJ, PLY, OFF, GLB) or builtin:NAME (see 'ppgp parts')."
@@ -51,3 +52,17 @@ def open_part(part: str, units: str, max_faces: int) -> Part:
     for note in loaded.notes:
         say(f"{loaded.name}: {note}")
     return loaded
+
+
+cache_option = click.option(
+    "--cache", "cache_dir", type=click.Path(file_okay=False), default=None,
+    help="Folder caching the part's convex decomposition  [default: $PPGP_CACHE, else "
+         "~/.cache/ppgp].")
+"""``--cache DIR``: where coacd decompositions are cached (:mod:`sim.body`)."""
+
+coacd_threshold_option = click.option(
+    "--coacd-threshold", type=click.FloatRange(min=0.0, max=1.0, min_open=True),
+    default=DEFAULT_THRESHOLD, show_default=True,
+    help="coacd concavity threshold of the true part's convex pieces: smaller is closer to "
+         "the mesh (bores, slots), more pieces and a slower decomposition (README).")
+"""``--coacd-threshold T`` of the true part body."""

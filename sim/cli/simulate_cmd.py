@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import click
-from tqdm import tqdm
 
-from sim.body import DEFAULT_THRESHOLD
 from sim.cli.app import main, say
-from sim.cli.options import part_options, open_part
+from sim.cli.options import cache_option, coacd_threshold_option, open_part, part_options
+from sim.cli.progress import progress_bar
 from sim.simulate import (
     DEFAULT_DENSITY,
     WorkerCrashed,
@@ -17,13 +16,6 @@ from sim.simulate import (
     summarize,
     summary_of,
 )
-
-
-coacd_threshold_option = click.option(
-    "--coacd-threshold", type=click.FloatRange(min=0.0, max=1.0, min_open=True),
-    default=DEFAULT_THRESHOLD, show_default=True,
-    help="coacd concavity threshold of the true part's convex pieces: smaller is closer to "
-         "the mesh (bores, slots), more pieces and a slower decomposition (README).")
 
 
 @main.command("simulate")
@@ -38,9 +30,7 @@ coacd_threshold_option = click.option(
               help="Processes, one PyBullet client each (rows do not depend on it).")
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
               help="Run seed; each trial's seed derives from it and (pose, grasp).")
-@click.option("--cache", "cache_dir", type=click.Path(file_okay=False), default=None,
-              help="Folder caching the part's convex decomposition  "
-                   "[default: $PPGP_CACHE, else ~/.cache/ppgp].")
+@cache_option
 @click.option("--density", type=click.FloatRange(min=0.0, min_open=True),
               default=DEFAULT_DENSITY, show_default=True,
               help="Density of the true part (kg/m^3), for its mass and inertia.")
@@ -60,13 +50,7 @@ def simulate_command(part, units, max_faces, grasps_path, max_grasps, shake, wor
     loaded = open_part(part, units, max_faces)
     grasps = read_grasps(grasps_path)
     check_part(grasps, loaded)
-    with tqdm(desc="trials", unit="trial", leave=False, disable=None) as bar:
-        def progress(done, total):
-            if bar.total != total:
-                bar.total = total
-                bar.refresh()
-            bar.update(done)
-
+    with progress_bar("trials", "trial") as progress:
         try:
             run = simulate(loaded, grasps, output, max_grasps=max_grasps, shake=shake,
                            workers=workers, seed=seed, cache_dir=cache_dir, density=density,

@@ -14,6 +14,7 @@ A campaign is a TOML file (``ppgp evaluate CAMPAIGN.toml``)::
     executable_sample = 5000          # grasps in the sample of the executable set E per pose
     shake = false                     # the shake tier of every trial
     density = 1200.0                  # kg/m^3 of the true part body
+    coacd_threshold = 0.02            # of the true part body (sim.body.DEFAULT_THRESHOLD)
 
     [[part]]
     name = "gello_franka_l6"          # unique; names the part's folder in the report
@@ -40,6 +41,7 @@ from typing import Any
 
 from planner.errors import PpgpError
 from planner.owner.masking import METHODS
+from sim.body import DEFAULT_THRESHOLD
 
 UNITS = ("auto", "m", "cm", "mm", "in")
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
@@ -77,6 +79,7 @@ class Settings:
     executable_sample: int = 5000
     shake: bool = False
     density: float = 1200.0
+    coacd_threshold: float = DEFAULT_THRESHOLD
 
     def __post_init__(self) -> None:
         def bad(key: str, why: str):
@@ -99,6 +102,8 @@ class Settings:
             bad("shake", "give true or false")
         if not _real(self.density) or self.density <= 0:
             bad("density", "give a density in kg/m^3, > 0")
+        if not _real(self.coacd_threshold) or not 0.0 < self.coacd_threshold <= 1.0:
+            bad("coacd_threshold", "give a number in (0, 1], e.g. 0.02")
 
     def to_dict(self) -> dict:
         return {f.name: (list(v) if isinstance(v := getattr(self, f.name), tuple) else v)
@@ -183,8 +188,9 @@ def _settings(raw: Any) -> Settings:
             raise PpgpError("campaign [defaults] methods must be a list, e.g. "
                             '["delete", "bbox", "hull"]')
         values["methods"] = tuple(values["methods"])
-    if isinstance(values.get("density"), int) and not isinstance(values["density"], bool):
-        values["density"] = float(values["density"])
+    for key in ("density", "coacd_threshold"):
+        if isinstance(values.get(key), int) and not isinstance(values[key], bool):
+            values[key] = float(values[key])
     return Settings(**values)
 
 

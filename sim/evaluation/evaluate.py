@@ -249,6 +249,7 @@ class _PartEvaluation:
                        max_grasps=self.settings.sim_grasps, shake=self.settings.shake,
                        workers=self.options.workers, seed=self.options.seed,
                        cache_dir=self.options.cache_dir, density=self.settings.density,
+                       coacd_threshold=self.settings.coacd_threshold,
                        progress=self.options.progress)
         # the log is in completion order, which varies with the workers: sort, so that sums
         # over trials (the calibration) come out the same to the last bit
@@ -345,7 +346,8 @@ def _campaign_record(campaign: Campaign, seed: int) -> dict:
     return {"name": campaign.name, "seed": seed, "n": s.n, "sim_grasps": s.sim_grasps,
             "tau": s.tau, "min_prob": s.min_prob, "methods": list(s.methods),
             "gripper": s.gripper, "executable_sample": s.executable_sample,
-            "shake": s.shake, "density": s.density, "parts": len(campaign.parts)}
+            "shake": s.shake, "density": s.density, "coacd_threshold": s.coacd_threshold,
+            "parts": len(campaign.parts)}
 
 
 def evaluate(campaign: Campaign, folder: str | Path, options: RunOptions) -> dict:
