@@ -76,6 +76,12 @@ def test_supersets_never_collide_with_the_true_part_and_coverage_is_a_fraction(c
         assert 0.0 <= part["executable_sample_stability"] <= 1.0
     for method in (UNMASKED, "bbox", "hull"):
         assert m["table1"][method]["pct_collision_true"] == 0.0
+    check = m["executable_sample_check"]
+    assert check["sample"] == 2000
+    for method, row in m["table1"].items():
+        assert check["mean_coverage"][method] == pytest.approx(row["mean_coverage"])
+    assert check["max_abs_difference"] == max(p["executable_sample_stability"]
+                                              for p in m["per_part"])
     trials = sum(row["trials"] for part in m["per_part"] for row in part["methods"].values())
     assert m["calibration"]["trials"] == trials
 

@@ -190,3 +190,16 @@ def test_same_metrics_same_bytes_and_timings_only_when_given(tmp_path, figure):
                                              "executable": "2.000000", "simulate": "10.000000"}]
     assert "timings.csv" in (timed / "index.html").read_text()
     assert (timed / "table1.csv").read_bytes() == (first / "table1.csv").read_bytes()
+
+
+def test_the_executable_sample_check_is_stated(tmp_path):
+    metrics = _metrics()
+    metrics["executable_sample_check"] = {
+        "sample": 5000, "max_abs_difference": 0.0625,
+        "mean_coverage": {m: 0.5 for m in metrics["table1"]},
+        "mean_coverage_half_sample": {m: 0.5125 for m in metrics["table1"]}}
+    write_report(tmp_path, metrics)
+    summary = (tmp_path / "summary.md").read_text()
+    assert "up to 5000 grasps per pose" in summary
+    assert "Convex hull 0.500 / 0.512" in summary and "one part is 0.062" in summary
+    assert "up to 5000 grasps per pose" in (tmp_path / "index.html").read_text()

@@ -161,8 +161,8 @@ class _PartEvaluation:
         self.lam = 1.0 / mesh_diameter(self.part.mesh.vertices)
         self.seconds: dict[str, dict[str, float]] = {}
         self.trials: list[tuple[float, bool]] = []
-        self.stability: list[float] = []
-        """|alpha(E) - alpha(first half of E)| of every method and pose."""
+        self.half_sample: dict[str, float | None] = {}
+        """Per method, alpha on the top pose against the first half of the E sample."""
         self.executable = self._executable_set()
 
     def say(self, message: str) -> None:
@@ -225,13 +225,16 @@ class _PartEvaluation:
             start = time.perf_counter()
             rows = self._simulate(method, path)
             seconds["simulate"] = time.perf_counter() - start
-        self.stability.extend(abs(p["coverage"] - p["coverage_half_sample"]) for p in poses)
-        return method_summary(
+        top_coverage = next((p for p in poses if p["pose_id"] == self.top_pose), None)
+        self.half_sample[method] = (None if top_coverage is None
+                                    else top_coverage["coverage_half_sample"])
+        result = method_summary(
             grasps=len(top), collision_true=int(collide.sum()),
-            coverage_top_pose=next((p["coverage"] for p in poses
-                                    if p["pose_id"] == self.top_pose), None),
+            coverage_top_pose=None if top_coverage is None else top_coverage["coverage"],
             coverage_poses=poses, trials=summary_of(rows), audit=audit,
             package_faces=None if labels is None else len(package.faces))
+        result["coverage_top_pose_half_sample"] = self.half_sample[method]
+        return result
 
     def _collides_true(self, doc: dict, grasps: list[dict]) -> np.ndarray:
         checker = TrueCollision.for_part(self.part, self.gripper,
@@ -326,7 +329,9 @@ def evaluate_part(entry: PartEntry, settings: Settings, folder: Path,
         "name": entry.name, "file": entry.file, "units": run.part.units,
         "gamma": run.labels[0].gamma, "faces": len(run.part.mesh.faces),
         "top_pose": run.top_pose,
-        "executable_sample_stability": max(run.stability, default=0.0),
+        "executable_sample_stability": max(
+            (abs(m["coverage_top_pose"] - m["coverage_top_pose_half_sample"])
+             for m in methods.values() if m["coverage_top_pose"] is not None), default=0.0),
         "methods": methods,
     }
     figure6 = None
@@ -348,6 +353,25 @@ def _campaign_record(campaign: Campaign, seed: int) -> dict:
             "gripper": s.gripper, "executable_sample": s.executable_sample,
             "shake": s.shake, "density": s.density, "coacd_threshold": s.coacd_threshold,
             "parts": len(campaign.parts)}
+
+
+def _sample_check(per_part: list[dict], methods: list[str], settings: Settings) -> dict:
+    """Is the executable-set sample large enough? Table I's mean coverage against the first
+    half of every E sample beside the one against the whole sample, and the largest
+    per-part difference (top pose)."""
+    def mean(method: str, key: str) -> float | None:
+        values = [p["methods"][method][key] for p in per_part
+                  if p["methods"][method][key] is not None]
+        return sum(values) / len(values) if values else None
+
+    return {
+        "sample": settings.executable_sample,
+        "max_abs_difference": max((p["executable_sample_stability"] for p in per_part),
+                                  default=0.0),
+        "mean_coverage": {m: mean(m, "coverage_top_pose") for m in methods},
+        "mean_coverage_half_sample": {m: mean(m, "coverage_top_pose_half_sample")
+                                      for m in methods},
+    }
 
 
 def evaluate(campaign: Campaign, folder: str | Path, options: RunOptions) -> dict:
@@ -383,6 +407,7 @@ def evaluate(campaign: Campaign, folder: str | Path, options: RunOptions) -> dic
         "per_part": per_part,
         "figure6": {"privacy_coverage": privacy, "robustness_coverage": robustness},
         "calibration": calibration(p_f, success),
+        "executable_sample_check": _sample_check(per_part, methods, settings),
         "figures": figures,
     }
     reliability_png(metrics["calibration"], folder / "calibration.png")

@@ -190,7 +190,20 @@ def _table1_section(metrics: dict) -> list[_Block]:
             "trials ending in an approach collision; lift success: lifted / simulated trials. "
             "The paper's numbers are its Table I (23 Thingiverse parts). Its similarity is the "
             "MV-CNN kernel of Dex-Net 1.0 on its own scale; ours is the depth-image similarity in "
-            "[0, 1] (1 = identical): compare the order of the methods, not the values."]
+            "[0, 1] (1 = identical): compare the order of the methods, not the values.",
+            *_sample_check_text(metrics.get("executable_sample_check"))]
+
+
+def _sample_check_text(check: dict | None) -> list[str]:
+    """One paragraph on whether the executable-set sample is large enough (if measured)."""
+    if not check:
+        return []
+    pairs = ", ".join(f"{_method_name(m)} {_fixed(full, 3)} / {_fixed(half, 3)}"
+                      for m, full in check["mean_coverage"].items()
+                      for half in [check["mean_coverage_half_sample"].get(m)])
+    return [f"Executable set: a seeded sample of up to {check['sample']} grasps per pose. Mean "
+            f"alpha against the whole sample / against its first half: {pairs}; the largest "
+            f"difference on one part is {_fixed(check['max_abs_difference'], 3)}."]
 
 
 def _findings_section(findings: dict) -> list[_Block]:
