@@ -74,6 +74,7 @@ IDENTITY_LABELS = {
     "run_seed": "--seed",
     "shake": "--shake",
     "density": "--density",
+    "coacd_threshold": "--coacd-threshold",
 }
 """The identity keys a resumed log must share with the run, and how to name them to the user."""
 

@@ -323,7 +323,7 @@ def test_a_log_of_another_run_is_refused(grasps_file, fake, tmp_path):
     assert_user_error(_simulate(grasps_file, out, "--seed", "3"), "--seed", "another -o")
     assert_user_error(_simulate(grasps_file, out, "--shake"), "--shake", "delete the file")
     assert_user_error(_simulate(grasps_file, out, "--coacd-threshold", "0.1"),
-                      "coacd_threshold", "another -o")
+                      "--coacd-threshold", "another -o")
     other = _plan(PART, 3, tmp_path / "other.json")
     assert_user_error(_simulate(other, out), "grasps file (grasps_sha256)", "another -o")
     out.write_bytes(b"not json\n" + before)
