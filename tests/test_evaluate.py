@@ -9,7 +9,7 @@ import pytest
 from planner.owner.builtin import DEFAULT_PART
 from sim.evaluation.evaluate import TAUS, UNMASKED
 from tests.conftest import REPO
-from tests.helpers import run_cli
+from tests.helpers import assert_user_error, run_cli
 
 METHODS = ("delete", "bbox", "hull")
 
@@ -136,3 +136,20 @@ def test_the_demo_runs_the_whole_chain_and_says_where_the_report_is(tmp_path, co
         line = next(l for l in result.stdout.splitlines() if l.startswith(method))
         assert 0 < row["grasps"] <= 50 and str(row["grasps"]) in line.split()
         assert f"{row['success']}/{row['trials']}" in line.replace(" ", "")
+
+
+def test_the_one_part_form_runs_and_refuses_labels_of_another_part(tmp_path, coacd_cache):
+    labels = REPO / "campaigns" / "labels" / "builtin_flange.nested-1.labels.json"
+    result = run_cli("evaluate", "--part", "builtin:flange", "--units", "m", "--labels", labels,
+                     "--n", "20", "--sim-grasps", "1", "--cache", coacd_cache,
+                     "-o", tmp_path / "one")
+    assert result.exit_code == 0, result.stderr
+    m = json.loads((tmp_path / "one" / "metrics.json").read_text())
+    assert m["campaign"]["n"] == 20 and m["campaign"]["sim_grasps"] == 1
+    (part,) = m["per_part"]
+    assert part["name"] == "flange" and part["file"] == "builtin:flange"
+    assert all(0 < row["grasps"] <= 20 and row["trials"] == 1 for row in part["methods"].values())
+    assert m["figure6"] == {"privacy_coverage": [], "robustness_coverage": []}  # one label
+    assert not (tmp_path / "one" / "figure6_privacy.png").exists()
+    assert_user_error(run_cli("evaluate", "--part", "builtin:valve_body", "--labels", labels,
+                              "-o", tmp_path / "two"), "another part")

@@ -113,7 +113,8 @@ class PartRun:
 # --------------------------------------------------------------------------- helpers
 
 
-def _load(entry: PartEntry) -> tuple[Part, list[Labels]]:
+def load_entry(entry: PartEntry) -> tuple[Part, list[Labels]]:
+    """The part of a campaign entry and its labels (checked: made for this part, nested)."""
     part = load_part(entry.path, units=entry.units, max_faces=MAX_FACES)
     labels = [read_labels(path, part) for path in entry.label_paths]
     if len(labels) > 1:
@@ -150,12 +151,12 @@ def _top_pose_grasps(doc: dict, pose_id: int) -> list[dict]:
 class _PartEvaluation:
     """The measurements of one part (the steps of the module docstring)."""
 
-    def __init__(self, entry: PartEntry, settings: Settings, folder: Path,
-                 gripper: ParallelJawGripper, options: RunOptions) -> None:
+    def __init__(self, entry: PartEntry, loaded: tuple[Part, list[Labels]], settings: Settings,
+                 folder: Path, gripper: ParallelJawGripper, options: RunOptions) -> None:
         self.entry, self.settings, self.folder = entry, settings, folder
         self.gripper, self.options = gripper, options
         self.store = StageStore(folder)
-        self.part, self.labels = _load(entry)
+        self.part, self.labels = loaded
         self.poses = compute_stable_poses(self.part.mesh, center_mass=[0.0, 0.0, 0.0])
         self.top_pose = 0
         self.lam = 1.0 / mesh_diameter(self.part.mesh.vertices)
@@ -315,10 +316,11 @@ def _empty() -> GraspArrays:
                        True)
 
 
-def evaluate_part(entry: PartEntry, settings: Settings, folder: Path,
-                  gripper: ParallelJawGripper, options: RunOptions) -> PartRun:
-    """Every measurement of one campaign part (module docstring), into ``folder``."""
-    run = _PartEvaluation(entry, settings, folder, gripper, options)
+def evaluate_part(entry: PartEntry, loaded: tuple[Part, list[Labels]], settings: Settings,
+                  folder: Path, gripper: ParallelJawGripper, options: RunOptions) -> PartRun:
+    """Every measurement of one campaign part (module docstring), into ``folder``;
+    ``loaded`` is :func:`load_entry` of it."""
+    run = _PartEvaluation(entry, loaded, settings, folder, gripper, options)
     methods = {}
     run.say("unmasked baseline")
     methods[UNMASKED] = run.method(UNMASKED, None)
@@ -379,11 +381,18 @@ def evaluate(campaign: Campaign, folder: str | Path, options: RunOptions) -> dic
     folder = Path(folder)
     settings = campaign.settings
     gripper = load_gripper(settings.gripper)
+    # every part and label is checked before any work, so a mistake in the last one does
+    # not surface an hour into the campaign
+    loaded = [load_entry(entry) for entry in campaign.parts]
+    for entry, (part, _) in zip(campaign.parts, loaded):
+        for note in part.notes:
+            options.say(f"{entry.name}: {note}")
     per_part, timings, trials = [], [], []
     privacy, robustness, figure7 = [], [], []
     for i, entry in enumerate(campaign.parts):
         options.say(f"[{i + 1}/{len(campaign.parts)}] {entry.name} ({entry.file})")
-        run = evaluate_part(entry, settings, folder / "work" / entry.name, gripper, options)
+        run = evaluate_part(entry, loaded[i], settings, folder / "work" / entry.name, gripper,
+                            options)
         per_part.append(run.metrics)
         timings.append({"name": entry.name, "methods": run.seconds})
         trials.extend(run.trials)
