@@ -19,10 +19,11 @@ Per part (:func:`evaluate_part`), on the owner's side with the TRUE part at hand
    plan derived exactly from one tau = 0 plan, :func:`~sim.evaluation.executable.plan_at_tau`).
 
 Files under ``report/work/<part>/``: ``<method>.ppgp`` (the upload package),
-``<method>.grasps.json`` (the plan), ``<method>.trials.jsonl`` (the trial log), and the
-stage results of :mod:`sim.evaluation.stages` (``executable.json``, ``<method>.audit.json``,
-``<method>.measure.json``, ...). A rerun into the same folder reuses every stage whose inputs
-are unchanged and resumes trial logs, so an interrupted campaign continues where it stopped.
+``<method>.grasps.json`` (the plan; reused when it holds a plan of the same package, gripper
+and parameters), ``<method>.trials.jsonl`` (the trial log, resumed), the stage results of
+:mod:`sim.evaluation.stages` (``executable.json``, ``<method>.audit.json``) and, for a nested
+part, ``nested-K.hull.grasps.json`` and ``tau0.hull.grasps.json``. A rerun into the same
+folder redoes only what changed, so an interrupted campaign continues where it stopped.
 
 :func:`evaluate` runs the parts in campaign order and writes ``metrics.json``
 (``ppgp.metrics/1``, README), ``timings.json`` (``ppgp.timings/1``, the only file that differs
