@@ -102,13 +102,14 @@ class RunOptions:
 class PartRun:
     """What :func:`evaluate_part` returns: the part's ``metrics`` (its ``per_part`` entry),
     ``seconds`` per method and stage, ``trials`` (p_f, success) pairs of every simulated
-    trial, the ``figure6`` series (or None) and the ``figure7`` views (or None)."""
+    trial, the ``figure6`` series (None unless the part is nested) and the two ``figure7``
+    views."""
 
     metrics: dict
     seconds: dict
     trials: list
     figure6: dict | None
-    figure7: tuple | None
+    figure7: tuple
 
 
 # --------------------------------------------------------------------------- helpers
@@ -163,8 +164,6 @@ class _PartEvaluation:
         self.lam = 1.0 / mesh_diameter(self.part.mesh.vertices)
         self.seconds: dict[str, dict[str, float]] = {}
         self.trials: list[tuple[float, bool]] = []
-        self.half_sample: dict[str, float | None] = {}
-        """Per method, alpha on the top pose against the first half of the E sample."""
         self.executable = self._executable_set()
 
     def say(self, message: str) -> None:
@@ -199,7 +198,7 @@ class _PartEvaluation:
 
     # ----------------------------------------------------------------- one method
 
-    def method(self, method: str, labels: Labels | None, simulate_grasps: bool = True) -> dict:
+    def method(self, method: str, labels: Labels | None) -> dict:
         """The per-method metrics (``per_part[i].methods[method]`` of metrics.json)."""
         seconds = self.seconds.setdefault(method, {})
         start = time.perf_counter()
@@ -222,20 +221,17 @@ class _PartEvaluation:
             poses.append({"pose_id": pose["pose_id"], "probability": pose["probability"], **c})
         top = _top_pose_grasps(doc, self.top_pose)
         collide = self._collides_true(doc, top)
-        rows = []
-        if simulate_grasps:
-            start = time.perf_counter()
-            rows = self._simulate(method, path)
-            seconds["simulate"] = time.perf_counter() - start
+        start = time.perf_counter()
+        rows = self._simulate(method, path)
+        seconds["simulate"] = time.perf_counter() - start
         top_coverage = next((p for p in poses if p["pose_id"] == self.top_pose), None)
-        self.half_sample[method] = (None if top_coverage is None
-                                    else top_coverage["coverage_half_sample"])
         result = method_summary(
             grasps=len(top), collision_true=int(collide.sum()),
             coverage_top_pose=None if top_coverage is None else top_coverage["coverage"],
             coverage_poses=poses, trials=summary_of(rows), audit=audit,
             package_faces=None if labels is None else len(package.faces))
-        result["coverage_top_pose_half_sample"] = self.half_sample[method]
+        result["coverage_top_pose_half_sample"] = (
+            None if top_coverage is None else top_coverage["coverage_half_sample"])
         return result
 
     def _collides_true(self, doc: dict, grasps: list[dict]) -> np.ndarray:
@@ -268,12 +264,12 @@ class _PartEvaluation:
     def figure6(self, baseline: dict) -> dict:
         """The privacy-coverage and robustness-coverage series of a nested part (hull)."""
         privacy = [{"gamma": 0.0, "coverage": baseline["coverage_top_pose"]}]
+        e = at_tau(self.executable.get(self.top_pose, _empty()), self.settings.tau)
         for k, labels in enumerate(self.labels):
             package = self.package("hull", labels)
             name = "hull" if k == 0 else f"nested-{k + 1}.hull"  # the first is the hull plan
             doc, _, _ = _plan(self.folder, name, package, self.gripper, self.params(),
                               self.options.workers)
-            e = at_tau(self.executable.get(self.top_pose, _empty()), self.settings.tau)
             c = coverage_against(pose_arrays(doc).get(self.top_pose, _empty()), e, self.lam)
             privacy.append({"gamma": labels.gamma, "coverage": c["coverage"]})
         package = self.package("hull", self.labels[0])
