@@ -113,12 +113,11 @@ class Settings:
 @dataclass(frozen=True)
 class Campaign:
     """A parsed campaign: ``name``, ``settings`` (:class:`Settings`), ``parts`` (tuple of
-    :class:`PartEntry`), ``source`` (the campaign file, or None for the one-part form)."""
+    :class:`PartEntry`)."""
 
     name: str
     settings: Settings
     parts: tuple[PartEntry, ...]
-    source: str | None = None
 
     def with_overrides(self, **overrides: Any) -> Campaign:
         """The campaign with some settings replaced (None values are ignored)."""
@@ -221,7 +220,7 @@ def read_campaign(path: str | Path) -> Campaign:
     if duplicate:
         raise PpgpError(f"campaign file {path}: two parts are named {duplicate!r}; names must "
                         "be unique")
-    return Campaign(name, _settings(raw.get("defaults")), parts, str(path))
+    return Campaign(name, _settings(raw.get("defaults")), parts)
 
 
 def one_part_campaign(part: str, units: str, labels: list[str] | tuple[str, ...]) -> Campaign:
@@ -232,4 +231,4 @@ def one_part_campaign(part: str, units: str, labels: list[str] | tuple[str, ...]
     stem = part.split(":", 1)[1] if part.startswith("builtin:") else Path(part).stem
     name = re.sub(r"[^A-Za-z0-9_.-]", "_", stem)[:64] or "part"
     entry = _entry(_check_name(name, "--part"), part, units, labels, Path.cwd())
-    return Campaign(name, Settings(), (entry,), None)
+    return Campaign(name, Settings(), (entry,))
