@@ -488,6 +488,17 @@ class SimulationRun:
     dropped_bytes: int
 
 
+def _settle_or_none(physics: Physics, body, T_table_part, settings) -> dict | None:
+    """The pose settled once for all its trials, or None if the physics failed: each trial
+    then settles for itself inside its own guard and records ``sim_error``, as a trial does."""
+    try:
+        return physics.settle_pose(body, T_table_part, settings)
+    except PpgpError:
+        raise
+    except Exception:  # noqa: BLE001  (the trials record the failure, one row each)
+        return None
+
+
 def simulate(part, grasps: GraspsFile, output: str | os.PathLike, *,
              max_grasps: int | None = None, shake: bool = False, workers: int = 1,
              seed: int = 0, cache_dir: str | os.PathLike | None = None,
@@ -547,7 +558,7 @@ def simulate(part, grasps: GraspsFile, output: str | os.PathLike, *,
                                              threshold=float(coacd_threshold))
             settings = physics.settings(shake=bool(shake), approach_distance=grasps.backoff,
                                         clearance=grasps.clearance)
-            settled = {pose_id: physics.settle_pose(body, T_table_part, settings)
+            settled = {pose_id: _settle_or_none(physics, body, T_table_part, settings)
                        for pose_id, T_table_part in
                        {t.pose_id: t.T_table_part for t in todo}.items()}
             args = (physics.run_trial, body, grasps.gripper_dict, settings)

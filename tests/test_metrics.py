@@ -17,6 +17,7 @@ from sim.evaluation.metrics import (
     roc_auc,
     table1,
 )
+from tests.conftest import REPO
 
 
 def _pair_count_auc(scores, labels):
@@ -136,11 +137,15 @@ AUDIT = {"similarity": 0.8, "chamfer_mm": 0.5, "hausdorff_mm": 3.0, "volume_rati
          "gamma": 0.1}
 
 
-def test_paper_table1():
-    assert PAPER_TABLE1 == {
-        "delete": {"mean_coverage": 0.79, "pct_collision_true": 6.9, "similarity": 1.05},
-        "bbox": {"mean_coverage": 0.70, "pct_collision_true": 0.0, "similarity": 2.60},
-        "hull": {"mean_coverage": 0.74, "pct_collision_true": 0.0, "similarity": 3.22}}
+def test_paper_table1_is_the_papers():
+    """The numbers against Table I in the paper's text (../shared/seed)."""
+    text = (REPO.parent / "shared" / "seed" / "000_58712d0d5c8ef585.txt").read_text()
+    rows = {"delete": "Mesh Deletion", "bbox": "Bounding Box", "hull": "Convex Hull"}
+    for method, name in rows.items():
+        line = next(l for l in text.splitlines() if l.startswith(name + "\t"))
+        alpha, collision, similarity = (float(x) for x in line.split("\t")[1:4])
+        assert PAPER_TABLE1[method] == {"mean_coverage": alpha, "pct_collision_true": collision,
+                                        "similarity": similarity}
 
 
 def test_method_summary():
@@ -240,12 +245,14 @@ def _table(delete_pct, bbox_pct, hull_pct, bbox_cover, hull_cover):
 
 
 def test_findings_hold():
-    found = findings(_table(6.9, 0.0, 0.0, 0.70, 0.74))
+    found = findings(_table(3.2, 0.0, 0.0, 0.53, 0.57))
     assert list(found) == ["delete_collides", "supersets_do_not_collide",
                            "hull_covers_more_than_bbox"]
     assert all(f["holds"] for f in found.values())
-    assert "6.9 %" in found["delete_collides"]["reason"]
-    assert "0.740" in found["hull_covers_more_than_bbox"]["reason"]
+    assert found["delete_collides"]["reason"].startswith("3.2 % of")
+    assert "(paper: 6.9 %)" in found["delete_collides"]["reason"]
+    assert "0.570 with hull against 0.530" in found["hull_covers_more_than_bbox"]["reason"]
+    assert "(paper: 0.74 against 0.70)" in found["hull_covers_more_than_bbox"]["reason"]
 
 
 def test_findings_fail():

@@ -528,3 +528,24 @@ def test_real_physics_a_grasp_through_the_part(real_box, tmp_path):
     row = _keyed(read_rows(out))[0, 0]
     assert row["collides_true_part"] is True
     assert row["outcome"] == "approach_collision_part", row
+
+
+def test_a_physics_failure_while_settling_becomes_sim_error_rows(grasps_file, tmp_path,
+                                                                 monkeypatch):
+    """The runner settles each pose once; if PyBullet fails there, the run goes on and every
+    trial of the pose settles for itself (inside its guard) and records the failure."""
+    def broken_settle(body, T_table_part, settings):
+        raise RuntimeError("physics server crashed")
+
+    def trial(body, gripper, pose_id, T_table_part, grasp, settings, seed, settled):
+        assert settled is None  # not the parent's result: there was none
+        return {"outcome": "sim_error", "error": "RuntimeError: physics server crashed",
+                "wall_time": 0.0}
+
+    monkeypatch.setattr("sim.simulate.default_physics", lambda: dataclasses.replace(
+        FAKE, settle_pose=broken_settle, run_trial=trial))
+    out = tmp_path / "t.jsonl"
+    result = _simulate(grasps_file, out, "--max-grasps", "1")
+    assert result.exit_code == 0, result.stderr
+    rows = read_rows(out)
+    assert rows and all(row["outcome"] == "sim_error" for row in rows)

@@ -13,6 +13,7 @@ import multiprocessing
 import os
 import pickle
 from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
 
 import numpy as np
 import pybullet as p
@@ -99,6 +100,16 @@ def _trial(body, T, grasp, gripper=FRANKA, settings=SETTINGS, seed=0) -> dict:
 
 
 # ------------------------------------------------------------------------------ outcomes
+
+
+def test_a_pose_settled_once_gives_the_row_a_trial_settling_itself_gives(box_body, resting):
+    grasp = _grasp([0, 0, 0], _across(resting), 0.04, resting)
+    alone = _trial(box_body, resting, grasp)
+    settled = settle_pose(box_body, resting.tolist(), SETTINGS)
+    given = run_trial(box_body, FRANKA.to_dict(), 0, resting.tolist(), grasp, SETTINGS, 0,
+                      settled)
+    alone.pop("wall_time"), given.pop("wall_time")
+    assert given == alone and alone["outcome"] == "success"
 
 
 def test_box_grasped_across_opposite_faces_from_above_is_lifted(box_body, resting):
@@ -359,9 +370,10 @@ def test_mass_and_inertia_in_pybullet_are_density_times_the_parts(which, box, bo
     assert info[0] == pytest.approx(density * part.volume, rel=1e-9)
     np.testing.assert_allclose(info[2], density * np.diag(part.inertia), rtol=1e-6)
     np.testing.assert_allclose(info[3], [0, 0, 0], atol=1e-12)  # inertial frame at the COM
-    # principal axes: a rigid body (maximal coordinates) reports its identity inertial
-    # orientation as unset zeros
-    assert list(info[4]) in ([0, 0, 0, 1], [0, 0, 0, 0])
+    # principal axes: the URDF's inertial frame is the body frame (the rigid body reports its
+    # inertial orientation as unset zeros, so the file is what can be checked)
+    inertial = Path(body.urdf_path).read_text().split("<inertial>")[1].split("</inertial>")[0]
+    assert '<origin xyz="0 0 0" rpy="0 0 0"/>' in inertial
     assert info[1] == SETTINGS.mu  # the part's friction is the effective one
     if which == "box":  # solid box: m (b^2 + c^2) / 12
         m = body.mass

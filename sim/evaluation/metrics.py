@@ -277,6 +277,9 @@ def findings(table: Mapping) -> dict:
 
     delete, bbox, hull = (get(m, "pct_collision_true") for m in ("delete", "bbox", "hull"))
 
+    def paper(method: str, key: str) -> float:
+        return PAPER_TABLE1[method][key]
+
     def share(method: str, pct: float) -> str:  # counts too: 2 of 9000 is not "0.0 %"
         grasps = get(method, "grasps")
         count = "" if grasps is None else f"{round(pct * grasps / 100)} of {grasps}, "
@@ -288,19 +291,22 @@ def findings(table: Mapping) -> dict:
             "deleting the private zone lets planned grasps collide with the true part",
             {"pct_collision_true of delete": delete}, lambda: delete > 0,
             lambda: f"{share('delete', delete)} of the grasps planned on delete packages "
-                    f"collide with the true part (paper: 6.9 %)."),
+                    f"collide with the true part (paper: {paper('delete', 'pct_collision_true')} %)."),
         "supersets_do_not_collide": _finding(
             "bbox and hull masks (supersets of the part) give no grasps in collision",
             {"pct_collision_true of bbox": bbox, "pct_collision_true of hull": hull},
             lambda: bbox == 0 and hull == 0,
             lambda: f"{share('bbox', bbox)} (bbox) and {share('hull', hull)} (hull) of the "
-                    f"planned grasps collide with the true part (paper: 0.0 % and 0.0 %)."),
+                    f"planned grasps collide with the true part (paper: "
+                    f"{paper('bbox', 'pct_collision_true')} % and "
+                    f"{paper('hull', 'pct_collision_true')} %)."),
         "hull_covers_more_than_bbox": _finding(
             "hull masking keeps more coverage than bbox masking",
             {"mean_coverage of hull": cover_hull, "mean_coverage of bbox": cover_bbox},
             lambda: cover_hull > cover_bbox,
             lambda: f"mean coverage {cover_hull:.3f} with hull against {cover_bbox:.3f} with "
-                    f"bbox (paper: 0.74 against 0.70)."),
+                    f"bbox (paper: {paper('hull', 'mean_coverage'):.2f} against "
+                    f"{paper('bbox', 'mean_coverage'):.2f})."),
     }
 
 

@@ -207,9 +207,9 @@ def _sample_check_text(check: dict | None) -> list[str]:
 
 
 def _findings_section(findings: dict) -> list[_Block]:
-    verdict = {True: "holds", False: "does not hold", None: "undecided"}
-    return [_Bullets([f"{f.get('claim', name)}: {verdict[f.get('holds')]}. {f.get('reason', '')}"
-                      .rstrip() for name, f in findings.items()])]
+    """The findings of :func:`sim.evaluation.metrics.findings` (each a claim, holds, reason)."""
+    return [_Bullets([f"{f['claim']}: {'holds' if f['holds'] else 'does not hold'}. "
+                      f"{f['reason']}" for f in findings.values()])]
 
 
 def _per_part_section(metrics: dict) -> list[_Block]:
@@ -336,9 +336,9 @@ def write_report(folder: str | os.PathLike, metrics: dict, timings: dict | None 
         no ``timings.csv`` (the one file that differs between runs)
 
     The folder is created if needed. Figures are not drawn here: the report links those of
-    ``metrics["figures"]`` already in the folder. ``metrics["findings"]`` (``{name: {"claim": str
-    (optional, shown instead of the name), "holds": bool | None, "reason": str}}``), when
-    present, is shown.
+    ``metrics["figures"]`` already in the folder. ``metrics["findings"]`` (``{name: {"claim": str,
+    "holds": bool, "reason": str}}``, :func:`sim.evaluation.metrics.findings`), when present,
+    is shown.
     """
     folder = Path(folder)
     tables = {"table1.csv": _table1_csv(metrics), "per_part.csv": _per_part_csv(metrics),
