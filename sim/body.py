@@ -77,8 +77,9 @@ slots and fins are represented, and how far the pieces bulge past the true surfa
 (fingers into the centre bore) lifted 42 of 80 at 0.05 (34 pieces; 38 approach collisions
 with pieces filling the bore) and 73 at 0.02 (66 pieces); ariac_pump_body 39 of 56 at 0.05
 (40 pieces, 17 approach collisions against pieces bulging 0.35-2.4 mm past the true surface)
-and 53 at 0.02 (191 pieces, 3 collisions, 0.1-0.7 mm). Capping the pieces instead
-(``max_convex_hull`` 80 at 0.02) undid it: 13 of 56 lifted, bulges of 1-5 mm."""
+and 49 at 0.02 (201 pieces, 7 collisions, 0.4-1.7 mm). Capping the pieces instead
+(``max_convex_hull`` 80 at 0.02) undid it: 13 of 56 lifted. The README's table "Choosing the
+coacd threshold" has the full measurement."""
 
 DEFAULT_MU = 0.5
 """Effective part friction coefficient (Dex-Net's mean, DESIGN.md)."""

@@ -98,8 +98,9 @@ follows the pieces the fingers touch. What was taken out, measured on so101_moto
 (84 pieces) unless said: settling in every trial (now once per pose), stepping the free
 stretch of the approach (half of the approach steps), the part and the table as multibodies
 (rigid bodies now: 10 % faster), visual shapes (3 ms a load), and the lifted part's tests
-against the infinite table plane (8.7 to 9.8 trials/s on ariac_pump_body's 201 pieces, same
-outcomes). Outcomes against the harness before: so101_motor_holder 40 of 40 the same;
+against the infinite table plane (on ariac_pump_body's 201 pieces, in one back-to-back
+comparison on a loaded machine, 8.7 to 9.8 trials/s with the same outcomes; the benchmark
+table in the README has 10.7). Outcomes against the harness before: so101_motor_holder 40 of 40 the same;
 gello_franka_l6 118 of 120 lifted against 117; odri_camera_mount 109 of 120 against 115 (the
 old harness with the gripper moved by 10-100 um: 112-115; each change alone: 112-113);
 ariac_pump_body 2 of 40 approach collisions became lifts; gello_xarm7_l4 12 of 40 changed,
