@@ -94,3 +94,14 @@ def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> None:
 def write_json_atomic(path: str | os.PathLike, obj: Any) -> None:
     """Write ``obj`` as canonical ppgp JSON to ``path`` atomically."""
     write_bytes_atomic(path, dumps(obj).encode("utf-8"))
+
+
+def _reject_constant(name: str):
+    raise ValueError(f"{name} is not a number JSON allows")
+
+
+def loads_strict(data: str | bytes) -> Any:
+    """``json.loads`` that refuses NaN and Infinity (Python's json accepts them, JSON does not);
+    bytes are decoded as UTF-8. Raises ValueError (UnicodeDecodeError is one) on bad input."""
+    text = data.decode("utf-8") if isinstance(data, bytes) else data
+    return json.loads(text, parse_constant=_reject_constant)

@@ -60,6 +60,7 @@ import numpy as np
 from grippers import ParallelJawGripper
 from grippers.errors import GripperError
 from planner.errors import PpgpError
+from planner.jsonio import loads_strict
 from sim.body import DEFAULT_THRESHOLD
 from sim.threads import THREAD_VARIABLES, single_threaded_children
 from sim.trial_log import FORMAT, TrialLog
@@ -109,10 +110,6 @@ class GraspsFile:
     backoff: float
     clearance: float
     poses: tuple
-
-
-def _reject_constant(name: str):
-    raise ValueError(f"{name} is not a number JSON allows")
 
 
 def _is_int(value: Any) -> bool:
@@ -178,7 +175,7 @@ def read_grasps(path: str | os.PathLike) -> GraspsFile:
         fail(f"it is larger than {MAX_GRASPS_BYTES} bytes")
     data = path.read_bytes()
     try:
-        document = json.loads(data.decode("utf-8"), parse_constant=_reject_constant)
+        document = loads_strict(data)
     except UnicodeDecodeError:
         fail("it is not UTF-8 text (not a JSON file)")
     except ValueError as err:

@@ -59,7 +59,7 @@ from pathlib import Path
 from typing import Any, Callable, Iterable
 
 from planner.errors import PpgpError
-from planner.jsonio import to_jsonable
+from planner.jsonio import loads_strict, to_jsonable
 
 try:  # POSIX only; elsewhere the log is simply not locked
     import fcntl
@@ -98,13 +98,9 @@ def encode_row(row: dict) -> bytes:
     return (text + "\n").encode("utf-8")
 
 
-def _reject_constant(name: str):
-    raise ValueError(f"non-finite number {name}")
-
-
 def decode_row(line: bytes) -> dict:
     """Parse one line; raises ValueError if it is not a JSON object."""
-    row = json.loads(line.decode("utf-8"), parse_constant=_reject_constant)
+    row = loads_strict(line)
     if not isinstance(row, dict):
         raise ValueError("not a JSON object")
     return row

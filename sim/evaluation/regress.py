@@ -24,6 +24,7 @@ import os
 from dataclasses import dataclass, field
 
 from planner.errors import PpgpError
+from planner.jsonio import loads_strict
 
 FORMAT = "ppgp.metrics/1"
 DEFAULT_TOLERANCE = 0.05
@@ -158,7 +159,7 @@ def read_metrics(path: str | os.PathLike, role: str = "metrics") -> dict:
     except OSError as err:
         raise PpgpError(f"cannot read the {where}: {err.strerror or err}") from None
     try:
-        doc = json.loads(text, parse_constant=_reject_constant)
+        doc = loads_strict(text)
     except (ValueError, UnicodeDecodeError) as err:
         raise PpgpError(f"{where} is not valid JSON ({' '.join(str(err).split())}); give the "
                         f"metrics.json written by 'ppgp evaluate'") from None
@@ -202,11 +203,6 @@ def _check_methods(methods, name: str, metrics: tuple[str, ...], fail) -> None:
                                       or not isinstance(value, (int, float))
                                       or not math.isfinite(value)):
                 fail(f"{name}.{method}.{metric}", "a number or null", value)
-
-
-def _reject_constant(name: str):
-    """json.loads hook: NaN and Infinity are not JSON."""
-    raise ValueError(f"{name} is not a number JSON allows")
 
 
 def _brief(value) -> str:
