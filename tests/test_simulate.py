@@ -549,3 +549,15 @@ def test_a_physics_failure_while_settling_becomes_sim_error_rows(grasps_file, tm
     assert result.exit_code == 0, result.stderr
     rows = read_rows(out)
     assert rows and all(row["outcome"] == "sim_error" for row in rows)
+
+
+@pytest.mark.parametrize("bad", [0.0, 1.5, float("nan"), "0.02"])
+def test_the_api_refuses_a_bad_coacd_threshold_before_writing_a_log(grasps_file, tmp_path, bad):
+    from planner.errors import PpgpError
+    from sim.simulate import simulate
+
+    out = tmp_path / "t.jsonl"
+    with pytest.raises(PpgpError, match="--coacd-threshold"):
+        simulate(load_part(PART), read_grasps(grasps_file), out, coacd_threshold=bad,
+                 physics=FAKE)
+    assert not out.exists()
