@@ -201,6 +201,11 @@ class GripperBody:
                 n[q[3]] += 1
         return n[0], n[1]
 
+    def lowest_z(self) -> float:
+        """Lowest world z of the palm and both fingers (their axis-aligned boxes), m."""
+        return min(p.getAABB(self.uid, link, physicsClientId=self.client)[0][2]
+                   for link in (-1, 0, 1))
+
     def step(self) -> None:
         """One simulation step, with the squeezing drive chosen first when squeezing."""
         if self._squeeze:

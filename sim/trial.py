@@ -565,8 +565,7 @@ def _simulate(row: dict, body: PartBody, g: ParallelJawGripper, settled: dict,
         hand.move_position(target.tolist(), quat)
         hand.step()
         steps += 1
-        low = min(p.getAABB(uid, link, physicsClientId=c)[0][2]
-                  for uid, link in ((part, -1), (hand.uid, -1), (hand.uid, 0), (hand.uid, 1)))
+        low = min(p.getAABB(part, -1, physicsClientId=c)[0][2], hand.lowest_z())
         if table is not None and low > s.table_clearance:  # the table only while in reach
             p.removeBody(table, physicsClientId=c)
             table = None
