@@ -484,8 +484,10 @@ def _simulate(row: dict, body: PartBody, g: ParallelJawGripper, settled: dict,
     hand = GripperBody(c, g, gripper_urdf_path(g, _gripper_folder(body)), T_pre, opening,
                        palm_force=s.palm_force, gear_force=s.gear_force,
                        finger_mass=drive_mass(g, s.time_step, s.flight_speed))
-    d_part = _min_distance(c, hand.uid, part, 0.0)
-    d_table = _min_distance(c, hand.uid, plane, 0.0)
+    # one query per body gives both the penetration here and the free stretch of the approach
+    reach = s.approach_distance + s.approach_lead
+    d_part = _min_distance(c, hand.uid, part, reach)
+    d_table = _min_distance(c, hand.uid, plane, reach)
     row["penetration_pregrasp"] = max(0.0, -min(d_part, d_table))
     if row["penetration_pregrasp"] > s.collision_depth:
         return done("approach_collision_part" if d_part <= d_table else "approach_collision_table")
@@ -494,9 +496,7 @@ def _simulate(row: dict, body: PartBody, g: ParallelJawGripper, settled: dict,
     # stepped, the gripper starts where it would be then, at the approach speed
     quat = matrix_to_quaternion(T_grasp[:3, :3])
     n = s.steps(s.approach_distance / s.approach_speed)
-    reach = s.approach_distance + s.approach_lead
-    gap = min(_min_distance(c, hand.uid, part, reach), _min_distance(c, hand.uid, plane, reach))
-    free = min(gap, reach) - s.approach_lead
+    free = min(d_part, d_table, reach) - s.approach_lead
     first = min(n, int(math.floor(free / s.approach_distance * n))) if free > 0 else 0
     if first > 0:
         T_start = T_grasp.copy()
