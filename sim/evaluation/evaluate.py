@@ -164,6 +164,7 @@ class _PartEvaluation:
         self.lam = 1.0 / mesh_diameter(self.part.mesh.vertices)
         self.seconds: dict[str, dict[str, float]] = {}
         self.trials: list[tuple[float, bool]] = []
+        self._packages: dict[tuple[str, int], UploadPackage] = {}
         self.executable = self._executable_set()
 
     def say(self, message: str) -> None:
@@ -175,10 +176,16 @@ class _PartEvaluation:
         return dataclasses.replace(base, **changes)
 
     def package(self, method: str, labels: Labels | None) -> UploadPackage:
-        private = (labels.private if labels is not None
-                   else np.zeros(len(self.part.mesh.faces), dtype=bool))
-        masked = mask_part(self.part, private, "delete" if labels is None else method)
-        return build_package(self.part, masked, self.poses, self.settings.min_prob)
+        """The upload package of ``method`` with ``labels`` (None: the unmasked part), built
+        once per part (a nested part's first hull package serves Table I and Figure 6)."""
+        key = (method if labels is not None else UNMASKED, id(labels))
+        if key not in self._packages:
+            private = (labels.private if labels is not None
+                       else np.zeros(len(self.part.mesh.faces), dtype=bool))
+            masked = mask_part(self.part, private, "delete" if labels is None else method)
+            self._packages[key] = build_package(self.part, masked, self.poses,
+                                                self.settings.min_prob)
+        return self._packages[key]
 
     def _executable_set(self) -> dict[int, GraspArrays]:
         package = self.package(UNMASKED, None)
