@@ -50,7 +50,7 @@ from planner.owner.masking import mask_part
 from planner.owner.part import Part, load_part
 from planner.owner.stable_poses import compute_stable_poses
 from planner.owner.upload import build_package
-from planner.package import UploadPackage, package_sha256, read_package, write_package
+from planner.package import UploadPackage, package_sha256, write_package
 from planner.roles import ROLE_PUBLIC
 from planner.service.plan import PlanParams, plan_grasps
 from sim.evaluation.campaign import Campaign, PartEntry, Settings
@@ -165,6 +165,8 @@ class _PartEvaluation:
         self.seconds: dict[str, dict[str, float]] = {}
         self.trials: list[tuple[float, bool]] = []
         self._packages: dict[tuple[str, int], UploadPackage] = {}
+        self._plans: dict[str, dict] = {}
+        """The grasps document of each method evaluated so far."""
         self.executable = self._executable_set()
 
     def say(self, message: str) -> None:
@@ -220,6 +222,7 @@ class _PartEvaluation:
             seconds["audit"] = self.store.seconds[f"{method}.audit"]
         doc, path, seconds["plan"] = _plan(self.folder, method, package, self.gripper,
                                            self.params(), self.options.workers)
+        self._plans[method] = doc
         planned = pose_arrays(doc)
         poses = []
         for pose in doc["poses"]:
@@ -300,9 +303,8 @@ class _PartEvaluation:
         """Figure 7 panels, in the top pose on its table: the true part (private faces blue)
         with the top grasps of the unmasked plan, beside the ``method`` package (mask surface
         blue) with the top grasps planned on it."""
-        unmasked = json.loads((self.folder / f"{UNMASKED}.grasps.json").read_text())
-        planned = json.loads((self.folder / f"{method}.grasps.json").read_text())
-        package = read_package(self.folder / f"{method}.ppgp")
+        unmasked, planned = self._plans[UNMASKED], self._plans[method]
+        package = self.package(method, self.labels[0])
         T = next(p["T_table_part"] for p in planned["poses"] if p["pose_id"] == self.top_pose)
         alpha = "-" if coverage is None else f"{coverage:.2f}"
         left = GraspView.from_grasps(
