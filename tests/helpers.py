@@ -7,7 +7,7 @@ from click.testing import CliRunner
 
 def run_cli(*args: str):
     """Run ``ppgp ARGS`` in-process; returns click's Result (exit_code, stdout, stderr)."""
-    from sim.cli import main
+    from ppgp.cli import main
 
     return CliRunner().invoke(main, [str(a) for a in args], prog_name="ppgp", catch_exceptions=False)
 

@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 import trimesh
 
-import sim.cli.parts_cmd  # noqa: F401  (registers ``ppgp parts`` whatever sim.cli imports)
 from planner.errors import PpgpError
 from planner.owner.builtin import (
     BUILTIN_NAMES, DEFAULT_PART, build_part, fluid, housings, plates, rotary,

@@ -9,11 +9,11 @@ import pytest
 
 from planner.owner.builtin import BUILTIN_NAMES, DEFAULT_PART
 from planner.owner.part import load_part
-from sim.cli import main
+from ppgp.cli.app import COMMANDS as COMMAND_TABLE
 from tests.conftest import SHARED_NAMES, shared_path
 from tests.helpers import assert_user_error, run_cli
 
-COMMANDS = sorted(main.commands)
+COMMANDS = sorted(COMMAND_TABLE)
 
 
 def test_version():
@@ -95,3 +95,21 @@ def test_bad_options_give_one_line_and_exit_2(tmp_path, args, fragment):
 def test_unknown_builtin_part_is_one_line(tmp_path):
     assert_user_error(run_cli("poses", "builtin:nonesuch", "-o", tmp_path / "p.json"),
                       "nonesuch", "flange")
+
+
+def test_plan_process_loads_only_the_planning_side():
+    """`ppgp plan` runs in a process that never imports the owner's side, the harness or a
+    plotting library: commands are imported lazily, and plan_cmd imports only the service."""
+    import subprocess
+    import sys
+
+    from tests.conftest import REPO
+    code = ("import sys\nfrom ppgp.cli import main\n"
+            "try:\n    main(['plan', '--help'], prog_name='ppgp')\nexcept SystemExit:\n    pass\n"
+            "print(' '.join(sorted(sys.modules)))")
+    out = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True,
+                         check=True)
+    loaded = set(out.stdout.splitlines()[-1].split())
+    assert "planner.service.plan" in loaded
+    for forbidden in ("planner.owner", "sim", "pybullet", "matplotlib", "coacd"):
+        assert not any(m == forbidden or m.startswith(forbidden + ".") for m in loaded), forbidden

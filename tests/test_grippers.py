@@ -11,7 +11,6 @@ import pybullet as p
 import pytest
 from click.testing import CliRunner
 
-import sim.cli.grippers_cmd  # noqa: F401  (registers "ppgp grippers")
 from grippers import (
     FINGER_JOINT_NAMES,
     PRESET_DIR,
@@ -28,7 +27,7 @@ from grippers import (
     urdf_string,
     write_urdf,
 )
-from sim.cli.app import main
+from ppgp.cli.app import main
 
 PUBLISHED_MAX_OPENING = {"franka_hand": 0.08, "robotiq_2f85": 0.085, "abb_yumi": 0.05}
 

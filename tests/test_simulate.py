@@ -114,7 +114,7 @@ FAKE = Physics(fake_prepare_part_body, FakeSettings, fake_settle_pose, fake_run_
 # the CLI in a subprocess, with the fake physics
 FAKE_CLI = ("import sys, sim.simulate, tests.test_simulate as t; "
             "sim.simulate.default_physics = lambda: t.FAKE; "
-            "from sim.cli import main; main(sys.argv[1:], prog_name='ppgp')")
+            "from ppgp.cli import main; main(sys.argv[1:], prog_name='ppgp')")
 
 
 @pytest.fixture

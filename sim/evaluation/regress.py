@@ -1,6 +1,6 @@
 """The regression gate: a metrics.json compared with the metrics.json of an earlier run.
 
-``ppgp regress METRICS.json --baseline BASELINE.json [--tolerance T]`` (sim/cli/regress_cmd.py).
+``ppgp regress METRICS.json --baseline BASELINE.json [--tolerance T]`` (ppgp/cli/regress_cmd.py).
 Both files are ``ppgp.metrics/1`` (written by ``ppgp evaluate``). For every part of the
 baseline (matched by ``name``) and every method of that part, :data:`PART_METRICS` are
 compared, and for every method of the baseline's ``table1``, :data:`TABLE_METRICS`. Each is a

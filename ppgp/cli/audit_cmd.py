@@ -8,11 +8,11 @@ from planner.jsonio import write_json_atomic
 from planner.owner.audit import audit_package
 from planner.owner.labels import read_labels
 from planner.package import read_package
-from sim.cli.app import main, say
-from sim.cli.options import open_part, part_options_for
+from ppgp.cli.app import say
+from ppgp.cli.options import open_part, part_options_for
 
 
-@main.command("audit")
+@click.command("audit")
 @click.argument("package_path", metavar="PACKAGE", type=click.Path(dir_okay=False))
 @part_options_for("--part")
 @click.option("--labels", "labels_path", type=click.Path(dir_okay=False), required=True,

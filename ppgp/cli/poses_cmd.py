@@ -7,8 +7,8 @@ import click
 from planner.jsonio import write_json_atomic
 from planner.owner.pose_file import poses_document
 from planner.owner.stable_poses import compute_stable_poses
-from sim.cli.app import main, say
-from sim.cli.options import PART_HELP, open_part, part_options
+from ppgp.cli.app import say
+from ppgp.cli.options import PART_HELP, open_part, part_options
 
 
 def min_prob_option(func):
@@ -21,7 +21,7 @@ def min_prob_option(func):
     )(func)
 
 
-@main.command("poses", help=f"Stable poses of PART on a table, most probable first.\n\n{PART_HELP}")
+@click.command("poses", help=f"Stable poses of PART on a table, most probable first.\n\n{PART_HELP}")
 @part_options
 @min_prob_option
 @click.option("-o", "--output", type=click.Path(dir_okay=False), required=True,

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import click
 
-from sim.cli.app import main, say
-from sim.cli.options import cache_option, coacd_threshold_option, open_part, part_options
-from sim.cli.progress import progress_bar
+from ppgp.cli.app import say
+from ppgp.cli.options import cache_option, coacd_threshold_option, open_part, part_options
+from ppgp.cli.progress import progress_bar
 from sim.simulate import (
     DEFAULT_DENSITY,
     WorkerCrashed,
@@ -18,7 +18,7 @@ from sim.simulate import (
 )
 
 
-@main.command("simulate")
+@click.command("simulate")
 @part_options
 @click.option("--grasps", "grasps_path", required=True, type=click.Path(dir_okay=False),
               metavar="GRASPS.json", help="The grasps 'ppgp plan' returned for this part.")

@@ -10,7 +10,7 @@ from planner.jsonio import write_json_atomic
 from planner.package import read_package
 from planner.service.plan import PlanParams, plan_grasps
 from planner.service.robustness import RobustnessParams
-from sim.cli.app import main, say
+from ppgp.cli.app import say
 
 DEFAULTS = PlanParams()
 
@@ -21,7 +21,7 @@ def gripper_option(func):
                         help="Gripper preset (see 'ppgp grippers') or gripper JSON file.")(func)
 
 
-@main.command("plan")
+@click.command("plan")
 @click.argument("package_path", metavar="PACKAGE", type=click.Path(dir_okay=False))
 @gripper_option
 @click.option("--n", type=int, default=DEFAULTS.n, show_default=True,

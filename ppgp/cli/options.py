@@ -7,7 +7,7 @@ import click
 from planner.owner.part import DEFAULT_MAX_FACES, Part, load_part
 from planner.owner.units import UNIT_CHOICES
 from sim.body import DEFAULT_THRESHOLD
-from sim.cli.app import say
+from ppgp.cli.app import say
 
 PART_HELP = "PART is a mesh file (STL, OBJ, PLY, OFF, GLB) or builtin:NAME (see 'ppgp parts')."
 

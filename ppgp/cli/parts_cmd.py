@@ -9,14 +9,14 @@ import click
 from planner.errors import PpgpError
 from planner.jsonio import write_bytes_atomic
 from planner.owner.builtin import BUILTIN_NAMES, DEFAULT_PART, build_part
-from sim.cli.app import main, say
+from ppgp.cli.app import say
 
 UNIT_SCALE = {"m": 1.0, "mm": 1000.0, "cm": 100.0, "in": 1.0 / 0.0254}  # file units per metre
 EXPORT_FORMATS = ("stl", "obj", "ply", "off", "glb")
 _COLUMNS = ("name", "size mm", "faces", "features (faces)", "description")
 
 
-@main.group("parts", invoke_without_command=True)
+@click.group("parts", invoke_without_command=True)
 @click.pass_context
 def parts_group(ctx: click.Context) -> None:
     """List the built-in parametric parts (the demo default and the test fixtures).

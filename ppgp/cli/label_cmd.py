@@ -22,8 +22,8 @@ from planner.owner.labels import (
     read_labels,
     select,
 )
-from sim.cli.app import main, say
-from sim.cli.options import PART_HELP, open_part, part_options
+from ppgp.cli.app import say
+from ppgp.cli.options import PART_HELP, open_part, part_options
 
 LABEL_HELP = f"""Label the private zone of PART and write labels.json (format ppgp.labels/1).
 
@@ -75,7 +75,7 @@ def _describe(record: dict) -> str:
             f"rect {numbers(record['rect'])}{seen}")
 
 
-@main.command("label", help=LABEL_HELP)
+@click.command("label", help=LABEL_HELP)
 @part_options
 @click.option("--box", "boxes", nargs=6, type=float, multiple=True,
               metavar="XMIN YMIN ZMIN XMAX YMAX ZMAX",
@@ -118,7 +118,7 @@ def label_command(part, units, max_faces, boxes, spheres, face_files, features, 
     say(f"{labels.count} of {total} faces private, gamma = {labels.gamma:.4f} -> {output}")
 
 
-@main.command("nested", help="Check that labels of PART are nested: each file's private faces "
+@click.command("nested", help="Check that labels of PART are nested: each file's private faces "
                              "contain the previous file's (least private first). Prints gamma "
                              f"per file; exits 2 if they are not nested.\n\n{PART_HELP}")
 @part_options

@@ -21,15 +21,15 @@ from planner.owner.builtin import DEFAULT_PART, build_part
 from planner.owner.labels import labels_document, make_labels
 from planner.owner.pose_file import poses_document
 from planner.owner.stable_poses import compute_stable_poses
-from sim.cli.app import main, say
-from sim.cli.options import cache_option, open_part
-from sim.cli.plan_cmd import gripper_option
-from sim.cli.progress import progress_bar
+from ppgp.cli.app import say
+from ppgp.cli.options import cache_option, open_part
+from ppgp.cli.plan_cmd import gripper_option
+from ppgp.cli.progress import progress_bar
 from sim.evaluation.campaign import one_part_campaign
 from sim.evaluation.evaluate import RunOptions, evaluate
 
 
-@main.command("demo")
+@click.command("demo")
 @click.option("--part", "part_name", default=DEFAULT_PART, show_default=True,
               help="Built-in part to run on (see 'ppgp parts').")
 @gripper_option

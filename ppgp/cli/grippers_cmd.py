@@ -7,12 +7,11 @@ import json
 import click
 
 from grippers import list_presets, load_gripper
-from sim.cli.app import main
 
 _COLUMNS = ("name", "max opening mm", "finger length mm", "grip force N", "mass kg")
 
 
-@main.command("grippers")
+@click.command("grippers")
 @click.option("--show", "show", metavar="NAME|FILE",
               help="Print this gripper's full parameters as JSON (format ppgp.gripper/1); "
                    "NAME is a preset, FILE a gripper JSON file.")

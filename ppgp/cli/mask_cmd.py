@@ -12,12 +12,12 @@ from planner.owner.stable_poses import compute_stable_poses
 from planner.owner.upload import build_package
 from planner.package import write_package
 from planner.roles import ROLE_PUBLIC
-from sim.cli.app import main, say
-from sim.cli.options import PART_HELP, open_part, part_options
-from sim.cli.poses_cmd import min_prob_option
+from ppgp.cli.app import say
+from ppgp.cli.options import PART_HELP, open_part, part_options
+from ppgp.cli.poses_cmd import min_prob_option
 
 
-@main.command("mask", help=(
+@click.command("mask", help=(
     "Mask the private zone of PART and write the upload package.\n\n"
     "The stable poses are computed on the TRUE part before masking and travel in the package "
     f"with the masked mesh, its face roles and T_file_part; nothing else.\n\n{PART_HELP}"))

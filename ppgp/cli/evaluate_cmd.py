@@ -4,15 +4,15 @@ from __future__ import annotations
 
 import click
 
-from sim.cli.app import main, say
-from sim.cli.options import cache_option
-from sim.cli.progress import progress_bar
+from ppgp.cli.app import say
+from ppgp.cli.options import cache_option
+from ppgp.cli.progress import progress_bar
 from sim.evaluation.campaign import UNITS, one_part_campaign, read_campaign
 from sim.evaluation.evaluate import RunOptions, evaluate
 from sim.simulate import WorkerCrashed
 
 
-@main.command("evaluate")
+@click.command("evaluate")
 @click.argument("campaign_file", metavar="[CAMPAIGN.toml]", required=False,
                 type=click.Path(dir_okay=False))
 @click.option("--part", default=None, metavar="PART",

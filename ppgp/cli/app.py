@@ -1,11 +1,14 @@
 """The ``ppgp`` command group and its error handling.
 
-Subcommands live in sibling modules (one per command or command family) and register
-themselves on :data:`main` when :mod:`sim.cli` imports them.
+Subcommands live in sibling modules (one per command or command family); :data:`COMMANDS`
+names them and the group imports a command's module only when that command runs (or ``--help``
+lists them), so ``ppgp plan`` loads the planning side and nothing of the owner's side or the
+physics engine.
 """
 
 from __future__ import annotations
 
+import importlib
 import sys
 
 import click
@@ -21,6 +24,24 @@ def fail(message: str, status: int = 2) -> None:
     """Print a user error on one line of stderr and exit with ``status``."""
     click.echo(f"ppgp: error: {' '.join(str(message).split())}", err=True)
     sys.exit(status)
+
+
+#: command name -> "module:attribute" of its click command, imported on first use
+COMMANDS = {
+    "audit": "ppgp.cli.audit_cmd:audit_command",
+    "demo": "ppgp.cli.demo_cmd:demo_command",
+    "drop": "ppgp.cli.drop_cmd:drop_command",
+    "evaluate": "ppgp.cli.evaluate_cmd:evaluate_command",
+    "grippers": "ppgp.cli.grippers_cmd:grippers_command",
+    "label": "ppgp.cli.label_cmd:label_command",
+    "mask": "ppgp.cli.mask_cmd:mask_command",
+    "nested": "ppgp.cli.label_cmd:nested_command",
+    "parts": "ppgp.cli.parts_cmd:parts_group",
+    "plan": "ppgp.cli.plan_cmd:plan_command",
+    "poses": "ppgp.cli.poses_cmd:poses_command",
+    "regress": "ppgp.cli.regress_cmd:regress_command",
+    "simulate": "ppgp.cli.simulate_cmd:simulate_command",
+}
 
 
 class PpgpGroup(click.Group):
@@ -41,6 +62,15 @@ class PpgpGroup(click.Group):
         except click.Abort:
             fail("aborted", 1)
         sys.exit(status if isinstance(status, int) else 0)
+
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        return sorted(set(COMMANDS) | set(super().list_commands(ctx)))
+
+    def get_command(self, ctx: click.Context, name: str) -> click.Command | None:
+        if name not in COMMANDS:
+            return super().get_command(ctx, name)
+        module, attribute = COMMANDS[name].split(":")
+        return getattr(importlib.import_module(module), attribute)
 
     def invoke(self, ctx: click.Context):
         try:

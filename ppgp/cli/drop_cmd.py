@@ -7,8 +7,8 @@ import time
 import click
 
 from planner.jsonio import write_json_atomic
-from sim.cli.app import main, say
-from sim.cli.options import (
+from ppgp.cli.app import say
+from ppgp.cli.options import (
     PART_HELP,
     cache_option,
     coacd_threshold_option,
@@ -20,7 +20,7 @@ TOP_POSES = 8
 """How many poses the summary lists (most probable first)."""
 
 
-@main.command("drop", help=(
+@click.command("drop", help=(
     "Drop the TRUE part N times from random orientations and compare where it comes to rest "
     "with the predicted stable poses (total variation distance, noise floor, unmatched "
     f"fraction, per-pose table).\n\n{PART_HELP}"))

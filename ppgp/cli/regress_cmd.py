@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import click
 
-from sim.cli.app import main
 from sim.evaluation.regress import DEFAULT_TOLERANCE, compare, read_metrics
 
 
-@main.command("regress")
+@click.command("regress")
 @click.argument("metrics", type=click.Path(dir_okay=False), metavar="METRICS.json")
 @click.option("--baseline", required=True, type=click.Path(dir_okay=False),
               metavar="BASELINE.json", help="The metrics.json of an earlier run to hold to.")
