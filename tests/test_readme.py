@@ -1,0 +1,48 @@
+"""The README is the user's guide: its Quick start is what CI runs, and it stays short."""
+
+from __future__ import annotations
+
+import re
+
+from tests.conftest import REPO
+
+README = (REPO / "README.md").read_text()
+
+
+def _quick_start_commands() -> list[str]:
+    section = README.split("## Quick start", 1)[1].split("\n## ", 1)[0]
+    block = section.split("```", 2)[1]
+    return [line.strip() for line in block.splitlines() if line.strip()]
+
+
+def test_quick_start_is_two_commands_and_ci_runs_them():
+    install_and_demo, test_command = _quick_start_commands()
+    install, demo = (part.strip() for part in install_and_demo.split("&&"))
+    assert demo == "ppgp demo"
+    ci = (REPO / ".ci" / "run").read_text().splitlines()
+    assert install in ci, f"{install!r} is not a line of .ci/run"
+    assert test_command in ci, f"{test_command!r} is not a line of .ci/run"
+    assert "-c constraints.txt" in install and (REPO / "constraints.txt").is_file()
+
+
+def test_constraints_pin_every_requirement():
+    """Every dependency in pyproject.toml (and the test extra) has a tested version pinned."""
+    import tomllib
+
+    project = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]
+    wanted = project["dependencies"] + project["optional-dependencies"]["test"]
+    pinned = {}
+    for line in (REPO / "constraints.txt").read_text().splitlines():
+        if line and not line.startswith("#"):
+            name, version = line.split("==")
+            pinned[re.sub(r"[-_.]+", "-", name).lower()] = version
+    for requirement in wanted:
+        name = re.sub(r"[-_.]+", "-", re.split(r"[<>=!~\[ ]", requirement)[0]).lower()
+        assert name in pinned, f"{name} has no tested version in constraints.txt"
+        assert "<" in requirement, f"{requirement} has no upper bound in pyproject.toml"
+
+
+def test_readme_is_short_and_its_links_exist():
+    assert len(README.encode()) < 15_000
+    for target in re.findall(r"\]\(([^)#]+)\)", README):
+        assert (REPO / target).exists(), target
