@@ -53,14 +53,15 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterable, Iterator
+from typing import Any, Callable, Iterable, Iterator, Mapping
 
 import numpy as np
 
 from grippers import ParallelJawGripper
 from grippers.errors import GripperError
 from planner.errors import PpgpError
-from planner.jsonio import loads_strict
+from planner.jsonio import dumps, loads_strict
+from planner.service.plan import Plan
 from sim.body import DEFAULT_THRESHOLD
 from sim.threads import THREAD_VARIABLES, single_threaded_children
 from sim.trial_log import FORMAT, TrialLog
@@ -94,7 +95,8 @@ class WorkerCrashed(RuntimeError):
 class GraspsFile:
     """A checked grasps file (``ppgp.grasps/1``, written by ``ppgp plan``).
 
-    path : str; sha256 : str, of the file's bytes; part_sha256 : str, the part it was planned
+    path : str, the file's path (``<plan>`` or ``<grasps document>`` for one read from memory);
+    sha256 : str, of the file's bytes; part_sha256 : str, the part it was planned
     for; method : str, the masking method; gripper : ParallelJawGripper and gripper_dict, its
     JSON form as in the file; backoff, clearance : float (m), the plan's collision parameters;
     poses : tuple of dict ``{pose_id: int, T_table_part: (4, 4) float, grasps: list of the
@@ -151,8 +153,14 @@ def _rigid(value: Any, where: str, fail) -> np.ndarray:
     return T
 
 
-def read_grasps(path: str | os.PathLike) -> GraspsFile:
-    """Read and check a grasps file; any problem is one PpgpError line naming the file.
+def read_grasps(source: str | os.PathLike | Mapping | Plan) -> GraspsFile:
+    """Read and check a grasps document; any problem is one PpgpError line naming its source.
+
+    source : the path of a grasps.json, a :class:`planner.service.plan.Plan`, or its document
+        as a dict (``Plan.to_dict()``, or ``json.load`` of a grasps.json). A Plan or a dict
+        is checked as the canonical text its file would hold (:func:`planner.jsonio.dumps`),
+        so ``sha256`` is the hash of that file and the three give the same GraspsFile (up to
+        ``path``: the file's path, else ``<plan>`` or ``<grasps document>``).
 
     Checks: strict JSON (no NaN or Infinity), ``format`` ``ppgp.grasps/1``, ``part_sha256``,
     ``method``, a valid ``gripper``, ``parameters.backoff`` and ``parameters.clearance`` in
@@ -161,19 +169,16 @@ def read_grasps(path: str | os.PathLike) -> GraspsFile:
     in [0, 1], 3-vectors ``center``, ``axis``, ``approach``, 2 x 3 ``contacts`` and ``normals``,
     and a rigid ``T_part_gripper``, all finite.
     """
-    path = Path(path)
-    label = str(path)
+    if isinstance(source, Plan):
+        label, data = "<plan>", source.to_json().encode("utf-8")
+    elif isinstance(source, Mapping):
+        label, data = "<grasps document>", _document_bytes(source)
+    else:
+        label, data = str(source), _file_bytes(Path(source))
 
     def fail(message: str):
         raise PpgpError(f"grasps file {label}: {message}; make it with 'ppgp plan'")
 
-    if not path.exists():
-        raise PpgpError(f"grasps file {label} not found: give the grasps.json 'ppgp plan' wrote")
-    if not path.is_file():
-        raise PpgpError(f"grasps file {label} is not a file")
-    if path.stat().st_size > MAX_GRASPS_BYTES:
-        fail(f"it is larger than {MAX_GRASPS_BYTES} bytes")
-    data = path.read_bytes()
     try:
         document = loads_strict(data)
     except UnicodeDecodeError:
@@ -258,6 +263,27 @@ def read_grasps(path: str | os.PathLike) -> GraspsFile:
         clearance=float(parameters["clearance"]),
         poses=tuple(checked),
     )
+
+
+def _file_bytes(path: Path) -> bytes:
+    """The bytes of a grasps file (PpgpError if it is missing, not a file or too large)."""
+    if not path.exists():
+        raise PpgpError(f"grasps file {path} not found: give the grasps.json 'ppgp plan' wrote")
+    if not path.is_file():
+        raise PpgpError(f"grasps file {path} is not a file")
+    if path.stat().st_size > MAX_GRASPS_BYTES:
+        raise PpgpError(f"grasps file {path}: it is larger than {MAX_GRASPS_BYTES} bytes; "
+                        "make it with 'ppgp plan'")
+    return path.read_bytes()
+
+
+def _document_bytes(document: Mapping) -> bytes:
+    """The canonical grasps.json bytes of a document given as a dict."""
+    try:
+        return dumps(document).encode("utf-8")
+    except (TypeError, ValueError) as err:
+        raise PpgpError(f"grasps document: it cannot be written as JSON ({err}); give the "
+                        "document 'ppgp.plan_package' returned (Plan.to_dict())") from None
 
 
 def check_part(grasps: GraspsFile, part) -> None:
@@ -496,7 +522,8 @@ def _settle_or_none(physics: Physics, body, T_table_part, settings) -> dict | No
         return None
 
 
-def simulate(part, grasps: GraspsFile, output: str | os.PathLike, *,
+def simulate(part, grasps: GraspsFile | Plan | Mapping | str | os.PathLike,
+             output: str | os.PathLike, *,
              max_grasps: int | None = None, shake: bool = False, workers: int = 1,
              seed: int = 0, cache_dir: str | os.PathLike | None = None,
              density: float = DEFAULT_DENSITY, physics: Physics | None = None,
@@ -506,7 +533,7 @@ def simulate(part, grasps: GraspsFile, output: str | os.PathLike, *,
     """Simulate the grasps of ``grasps`` on the TRUE ``part``, appending rows to ``output``.
 
     part : planner.owner.part.Part, the true part (its sha256 must be the grasps file's)
-    grasps : GraspsFile (:func:`read_grasps`)
+    grasps : GraspsFile, or anything :func:`read_grasps` reads (a path, a Plan, a document)
     output : the trial log (resumed if it exists, see :mod:`sim.trial_log`)
     max_grasps : int >= 1 or None, top grasps per pose by P_F (None: all)
     shake : the optional shake tier of each trial
@@ -528,6 +555,8 @@ def simulate(part, grasps: GraspsFile, output: str | os.PathLike, *,
     options) and WorkerCrashed if a worker process died (the rows written are kept).
     """
     say = say or (lambda message: None)
+    if not isinstance(grasps, GraspsFile):
+        grasps = read_grasps(grasps)
     if not _is_int(workers) or workers < 1:
         raise PpgpError(f"--workers {workers!r}: the number of workers must be an integer >= 1")
     if not _is_number(density) or density <= 0:

@@ -131,6 +131,13 @@ def compute_stable_poses(mesh: trimesh.Trimesh, center_mass=None) -> list[Stable
     ]
 
 
+def part_stable_poses(part) -> list[StablePose]:
+    """All stable poses of a loaded part (:class:`planner.owner.part.Part`, whose frame has
+    the centre of mass at its origin), most probable first: the poses ``ppgp poses`` lists
+    and ``ppgp mask`` puts in the upload package."""
+    return compute_stable_poses(part.mesh, center_mass=[0.0, 0.0, 0.0])
+
+
 def select_poses(poses: list[StablePose], min_prob: float = 0.01) -> list[StablePose]:
     """The poses with probability >= ``min_prob``, order kept (possibly none).
 

@@ -22,6 +22,10 @@ Steps (paper Algorithm 1; module names in brackets):
    tests does not change which grasps are accepted, only what is computed. Candidate pairs are distinct, so accepted grasps are distinct.
 4. Rank each pose's grasps by P_F (ties: candidate order).
 
+:func:`plan_package` is the public entry point (``ppgp.plan_package``, ``ppgp plan``): it
+returns a :class:`Plan`, the same document as plain JSON values, whose :meth:`Plan.to_json`
+is byte for byte the grasps.json the CLI writes.
+
 Randomness: one ``numpy.random.SeedSequence(seed)`` gives independent streams for the contact
 subsample, the shuffle, and P_F block k (its own generator), so results do not depend on the
 number of workers or the order blocks are computed in. With ``workers > 1`` P_F blocks run in a
@@ -30,7 +34,10 @@ process pool (one RayScene per worker process).
 
 from __future__ import annotations
 
+import copy
+import hashlib
 import math
+import os
 import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field
@@ -38,9 +45,10 @@ from typing import Callable
 
 import numpy as np
 
-from grippers import ParallelJawGripper
+from grippers import ParallelJawGripper, load_gripper
 from planner.errors import PpgpError
-from planner.package import UploadPackage, package_sha256
+from planner.jsonio import dumps, to_jsonable, write_bytes_atomic
+from planner.package import UploadPackage, package_sha256, read_package
 from planner.roles import ROLE_PUBLIC
 from planner.service.candidates import (
     DEFAULT_CAP,
@@ -381,3 +389,71 @@ def plan_grasps(package: UploadPackage, gripper: ParallelJawGripper, params: Pla
         "notes": notes,
         "poses": records,
     }
+
+
+# ------------------------------------------------------------------------ the public result
+
+
+@dataclass(frozen=True, eq=False)
+class Plan:
+    """A plan: the ``ppgp.grasps/1`` document (README: grasps.json) as plain JSON values.
+
+    document : dict of str, int, float, bool, None, lists and dicts only (no numpy), so
+        ``json.dumps(plan.to_dict())`` works; read back with ``json.loads`` it equals the
+        document of the grasps.json ``ppgp plan`` writes for the same inputs and seed.
+        Treat it as read-only (:meth:`to_dict` gives a copy to change).
+
+    :func:`sim.simulate.read_grasps` and :func:`sim.simulate.simulate` accept a Plan, its
+    :meth:`to_dict` or the path of the file :meth:`write` wrote, with the same result.
+    """
+
+    document: dict
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "document", to_jsonable(self.document))
+
+    def to_dict(self) -> dict:
+        """A deep copy of the document (plain JSON values)."""
+        return copy.deepcopy(self.document)
+
+    def to_json(self) -> str:
+        """The canonical text of grasps.json (:func:`planner.jsonio.dumps`), newline-ended."""
+        return dumps(self.document)
+
+    @property
+    def sha256(self) -> str:
+        """SHA-256 (hex) of :meth:`to_json` as UTF-8: the hash of the file :meth:`write`
+        writes, which trial logs record as ``grasps_sha256``."""
+        return hashlib.sha256(self.to_json().encode("utf-8")).hexdigest()
+
+    def write(self, path: str | os.PathLike) -> None:
+        """Write grasps.json to ``path`` atomically (temporary file, then rename)."""
+        write_bytes_atomic(path, self.to_json().encode("utf-8"))
+
+    @property
+    def poses(self) -> list[dict]:
+        """Per planned stable pose: ``pose_id``, ``probability``, ``T_table_part`` (4 x 4),
+        ``counts`` and ``grasps`` (ranked by P_F; each with ``center``, ``axis``, ``width``
+        (m), ``approach``, ``theta`` (rad), ``T_part_gripper`` (4 x 4), ``contacts`` and
+        ``normals`` (2 x 3), ``p_f``)."""
+        return self.document["poses"]
+
+
+def plan_package(package: UploadPackage | str | os.PathLike | bytes,
+                 gripper: ParallelJawGripper | str | os.PathLike = "franka_hand",
+                 params: PlanParams | None = None, *, workers: int = 1, timing: bool = False,
+                 progress: Callable[[int, int], None] | None = None) -> Plan:
+    """Algorithm 1 on an upload package, as ``ppgp plan`` runs it: a :class:`Plan`.
+
+    package : UploadPackage, or the path (or bytes) of a part.ppgp (:func:`read_package`)
+    gripper : ParallelJawGripper, or a preset name or gripper JSON path (:func:`load_gripper`)
+    params : PlanParams (default: the paper's, ``PlanParams()``)
+    workers, timing, progress : as :func:`plan_grasps`
+    """
+    if not isinstance(package, UploadPackage):
+        package = read_package(package)
+    if not isinstance(gripper, ParallelJawGripper):
+        gripper = load_gripper(gripper)
+    document = plan_grasps(package, gripper, params if params is not None else PlanParams(),
+                           workers=workers, timing=timing, progress=progress)
+    return Plan(document)

@@ -8,7 +8,7 @@ import trimesh
 from planner.jsonio import write_bytes_atomic
 from planner.owner.labels import read_labels
 from planner.owner.masking import METHODS, mask_part
-from planner.owner.stable_poses import compute_stable_poses
+from planner.owner.stable_poses import part_stable_poses
 from planner.owner.upload import build_package
 from planner.package import write_package
 from planner.roles import ROLE_PUBLIC
@@ -39,7 +39,7 @@ def mask_command(part, units, max_faces, labels_path, method, min_prob, output, 
     masked = mask_part(loaded, labels.private, method)
     for note in masked.notes:
         say(f"{loaded.name}: {note}")
-    poses = compute_stable_poses(loaded.mesh, center_mass=[0.0, 0.0, 0.0])
+    poses = part_stable_poses(loaded)
     package = build_package(loaded, masked, poses, min_prob=min_prob)
     write_package(output, package)
     if export_mesh:

@@ -6,9 +6,8 @@ import click
 from tqdm import tqdm
 
 from grippers import load_gripper
-from planner.jsonio import write_json_atomic
 from planner.package import read_package
-from planner.service.plan import PlanParams, plan_grasps
+from planner.service.plan import PlanParams, plan_package
 from planner.service.robustness import RobustnessParams
 from ppgp.cli.app import say
 
@@ -62,9 +61,10 @@ def plan_command(package_path, gripper, n, tau, eps, samples, mu, min_prob, seed
             bar.total = total
             bar.update(looked)
 
-        document = plan_grasps(package, hand, params, workers=workers, timing=timing,
-                               progress=progress)
-    write_json_atomic(output, document)
+        plan = plan_package(package, hand, params, workers=workers, timing=timing,
+                            progress=progress)
+    plan.write(output)
+    document = plan.document
     for note in document["notes"]:
         say(note)
     c = document["candidates"]

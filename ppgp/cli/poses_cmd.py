@@ -6,7 +6,7 @@ import click
 
 from planner.jsonio import write_json_atomic
 from planner.owner.pose_file import poses_document
-from planner.owner.stable_poses import compute_stable_poses
+from planner.owner.stable_poses import part_stable_poses
 from ppgp.cli.app import say
 from ppgp.cli.options import PART_HELP, open_part, part_options
 
@@ -28,7 +28,7 @@ def min_prob_option(func):
               help="Where to write poses.json (format ppgp.poses/1, see README).")
 def poses_command(part, units, max_faces, min_prob, output):
     loaded = open_part(part, units, max_faces)
-    poses = compute_stable_poses(loaded.mesh, center_mass=[0.0, 0.0, 0.0])
+    poses = part_stable_poses(loaded)
     document = poses_document(loaded, poses, min_prob)
     write_json_atomic(output, document)
     for record in document["poses"]:
