@@ -46,3 +46,19 @@ def test_readme_is_short_and_its_links_exist():
     assert len(README.encode()) < 15_000
     for target in re.findall(r"\]\(([^)#]+)\)", README):
         assert (REPO / target).exists(), target
+
+
+def test_readme_api_snippet_runs(tmp_path, coacd_cache):
+    """The README's Python example runs as printed and leaves the files it names."""
+    import os
+    import subprocess
+    import sys
+
+    snippet = README.split("```python", 1)[1].split("```", 1)[0]
+    env = {**os.environ, "PPGP_CACHE": str(coacd_cache), "PYTHONPATH": str(REPO)}
+    out = subprocess.run([sys.executable, "-c", snippet], cwd=tmp_path, env=env,
+                         capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-2000:]
+    for name in ("part.ppgp", "grasps.json", "trials.jsonl"):
+        assert (tmp_path / name).stat().st_size > 0, name
+    assert "'trials': 5" in out.stdout, out.stdout  # the summary of the five trials it ran
