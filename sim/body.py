@@ -54,6 +54,7 @@ from __future__ import annotations
 import hashlib
 import importlib.metadata
 import json
+import logging
 import math
 import os
 import shutil
@@ -80,6 +81,9 @@ with pieces filling the bore) and 73 at 0.02 (66 pieces); ariac_pump_body 39 of 
 and 49 at 0.02 (201 pieces, 7 collisions, 0.4-1.7 mm). Capping the pieces instead
 (``max_convex_hull`` 80 at 0.02) undid it: 13 of 56 lifted. The README's table "Choosing the
 coacd threshold" has the full measurement."""
+
+_log = logging.getLogger(__name__)
+"""Says when coacd runs (INFO): the CLI shows sim's INFO records on stderr."""
 
 DEFAULT_MU = 0.5
 """Effective part friction coefficient (Dex-Net's mean, DESIGN.md)."""
@@ -306,7 +310,8 @@ def prepare_part_body(part, cache_dir: str | os.PathLike | None = None,
     seed : coacd seed, integer >= 0
 
     A second call with the same part, threshold and seed reuses the cached pieces (no coacd
-    run); the URDF of each density is written once.
+    run); the URDF of each density is written once. A coacd run is announced before and
+    after (its piece count and seconds) as INFO records of this module's logger.
     """
     if not (isinstance(density, (int, float)) and math.isfinite(density) and density > 0):
         raise PpgpError(f"density {density!r}: give a positive density in kg/m^3 (e.g. 1200)")
@@ -316,14 +321,22 @@ def prepare_part_body(part, cache_dir: str | os.PathLike | None = None,
         raise PpgpError(f"coacd seed {seed!r}: give an integer >= 0")
     root = cache_root(cache_dir)
     entry = root / "coacd" / _entry_key(part.sha256, threshold, seed)
+    built_in = None  # seconds, when this call decomposed the part
     if not (entry / "manifest.json").exists():
+        _log.info("decomposing %s into convex pieces with coacd (threshold %g; first time for "
+                  "this part, cached in %s)...", part.name, threshold, root)
+        start = time.perf_counter()
         try:
             _build_entry(entry, part, threshold, seed)
         except PermissionError as err:
             raise PpgpError(f"cannot write the part cache {root}: {err.strerror}; set "
                             f"${CACHE_ENV} to a writable folder") from None
+        built_in = time.perf_counter() - start
     manifest = read_manifest(entry)
     pieces = int(manifest["pieces"])
+    if built_in is not None:
+        _log.info("decomposed into %d piece%s in %.1f s", pieces, "" if pieces == 1 else "s",
+                  built_in)
     mass = float(density) * float(part.volume)
     inertia = float(density) * np.diag(np.asarray(part.inertia, dtype=float))
     urdf = entry / f"part_d{_num(density)}.urdf"

@@ -3,7 +3,8 @@
 The paper's labelling tool marks a triangle private when it "projects within" a box the user
 drags over the part; ``gamma`` = Area(private) / Area(mesh) measures the degree of privacy.
 Here a label is made from selectors, combined by union; no selector means nothing is private
-(the unmasked baseline). Faces are those of ``part.mesh`` as :func:`load_part` makes them
+(the unmasked baseline), and a selector that selects no face is an error naming the part's
+file-frame bounding box (a box in the wrong units would otherwise send the part unmasked). Faces are those of ``part.mesh`` as :func:`load_part` makes them
 (after its repairs), in its order.
 
 Selectors (dicts with a ``kind``; :func:`normalize_selector` validates one and returns its
@@ -216,11 +217,17 @@ def file_centroids(part: Part) -> np.ndarray:
     return part.to_file_frame(part.mesh.triangles_center)
 
 
+def file_bounds(part: Part) -> tuple[np.ndarray, np.ndarray]:
+    """Lower and upper corners ((3,) float each) of the part's bounding box in the file's
+    frame and units: the box ``--box`` and ``--sphere`` numbers live in."""
+    vertices = part.to_file_frame(part.mesh.vertices)
+    return vertices.min(axis=0), vertices.max(axis=0)
+
+
 def _bounding_sphere(part: Part) -> tuple[np.ndarray, float]:
     """Centre (3,) and radius of the sphere about the centre of the part's file-frame
     bounding box through its corners, in file units."""
-    vertices = part.to_file_frame(part.mesh.vertices)
-    lower, upper = vertices.min(axis=0), vertices.max(axis=0)
+    lower, upper = file_bounds(part)
     return (lower + upper) / 2.0, float(np.linalg.norm(upper - lower)) / 2.0
 
 
@@ -277,8 +284,9 @@ def view_camera(part: Part, azimuth: float, elevation: float, fov_y: float = DEF
     return Camera.orbit(center, radius, azimuth, elevation, fov_y, aspect)
 
 
-def _visible(part: Part, camera: Camera, faces: np.ndarray) -> np.ndarray:
-    """(k,) bool: whether each face in ``faces`` ((k,) int) is seen at its centroid."""
+def visible_faces(part: Part, camera: Camera, faces: np.ndarray) -> np.ndarray:
+    """(k,) bool: whether each face in ``faces`` ((k,) int) is seen at its centroid by
+    ``camera`` (file frame and units; the rule of ``visible_only``, module docstring)."""
     mesh = trimesh.Trimesh(part.to_file_frame(part.mesh.vertices), part.mesh.faces, process=False)
     offsets = mesh.triangles_center[faces] - camera.position
     distance = np.linalg.norm(offsets, axis=1)
@@ -306,7 +314,7 @@ def select_rect(part: Part, camera: Camera, rect: Sequence[float],
     inside = (uv[:, 0] >= u0) & (uv[:, 0] <= u1) & (uv[:, 1] >= v0) & (uv[:, 1] <= v1)
     if visible_only and inside.any():
         faces = np.flatnonzero(inside)
-        inside[faces[~_visible(part, camera, faces)]] = False
+        inside[faces[~visible_faces(part, camera, faces)]] = False
     return inside
 
 
@@ -416,20 +424,74 @@ def gamma_of(part: Part, private: np.ndarray) -> float:
     return float(areas[private].sum() / areas.sum())
 
 
-def labels_from_masks(part: Part, selectors: Sequence[Mapping],
-                      masks: Sequence[np.ndarray]) -> Labels:
-    """Labels from selectors and the (F,) bool faces each picked (their union is private)."""
+UNIT_NAMES = {"m": "m", "cm": "cm", "mm": "mm", "in": "inches"}
+
+
+def _numbers(values: Sequence[float]) -> str:
+    return "[" + " ".join(f"{v:.6g}" for v in values) + "]"
+
+
+def _selects_nothing(part: Part, record: dict, name: str) -> PpgpError:
+    """The error for a selector (canonical ``record``, called ``name``) that picked no face:
+    it names the part's file-frame bounding box, the frame and units of --box and --sphere."""
+    lower, upper = file_bounds(part)
+    kind = record["kind"]
+    if kind == "box":
+        outside = bool(np.any(np.asarray(record["min"]) > upper)
+                       or np.any(np.asarray(record["max"]) < lower))
+        why = "it lies outside the part" if outside else "no face centroid is inside it"
+        todo = "give the box in those units"
+    elif kind == "sphere":
+        center = np.asarray(record["center"])
+        gap = float(np.linalg.norm(np.maximum(0.0, np.maximum(lower - center, center - upper))))
+        outside = gap > record["radius"]
+        why = "it lies outside the part" if outside else "no face centroid is within it"
+        todo = "give the centre and radius in those units"
+    elif kind == "view":
+        unseen = " unoccluded" if record["visible_only"] else ""
+        why = f"no face centroid projects{unseen} into its rectangle"
+        todo = "draw the rectangle over the part as this view shows it"
+    elif kind == "faces":
+        why = "it lists no face index"
+        todo = f"give face indices in 0..{len(part.mesh.faces) - 1}"
+    else:
+        why = "the feature has no face in the part as ppgp loads it"
+        todo = "choose another feature"
+    return PpgpError(
+        f"{name} selects no triangle ({why}); the part's bounding box in the file frame is "
+        f"{_numbers(lower)} to {_numbers(upper)} {UNIT_NAMES[part.units]}; {todo} (no "
+        "selector at all gives the unmasked baseline)")
+
+
+def labels_from_masks(part: Part, selectors: Sequence[Mapping], masks: Sequence[np.ndarray],
+                      names: Sequence[str] | None = None) -> Labels:
+    """Labels from selectors and the (F,) bool faces each picked (their union is private).
+
+    names : what to call each selector in an error (default ``selector 1 (box)``, ...)
+    Raises PpgpError if a selector picked no face: a selector that selects nothing (a box in
+    the wrong units, a rectangle beside the part) would otherwise let the part go unmasked.
+    Labels with nothing private come from no selector at all.
+    """
     count = len(part.mesh.faces)
-    private = np.zeros(count, dtype=bool)
-    for mask in masks:
-        private |= np.asarray(mask, dtype=bool).reshape(count)
     records = tuple(normalize_selector(s) for s in selectors)
+    names = (list(names) if names is not None else
+             [f"selector {i} ({r['kind']})" for i, r in enumerate(records, start=1)])
+    private = np.zeros(count, dtype=bool)
+    for record, mask, name in zip(records, masks, names):
+        mask = np.asarray(mask, dtype=bool).reshape(count)
+        if not mask.any():
+            raise _selects_nothing(part, record, name)
+        private |= mask
     return Labels(part.sha256, private, records, gamma_of(part, private))
 
 
-def make_labels(part: Part, selectors: Sequence[Mapping]) -> Labels:
-    """Labels of ``part`` from selector dicts (union); no selector: nothing private, gamma 0."""
-    return labels_from_masks(part, selectors, [select(part, s) for s in selectors])
+def make_labels(part: Part, selectors: Sequence[Mapping],
+                names: Sequence[str] | None = None) -> Labels:
+    """Labels of ``part`` from selector dicts (union); no selector: nothing private, gamma 0.
+
+    PpgpError if any selector selects no face (see :func:`labels_from_masks`).
+    """
+    return labels_from_masks(part, selectors, [select(part, s) for s in selectors], names)
 
 
 def _refuse_other_part(sha256: str, part: Part, made_for: str) -> None:

@@ -3,12 +3,14 @@
 Subcommands live in sibling modules (one per command or command family); :data:`COMMANDS`
 names them and the group imports a command's module only when that command runs (or ``--help``
 lists them), so ``ppgp plan`` loads the planning side and nothing of the owner's side or the
-physics engine.
+physics engine. While a command runs, the layers' INFO log records (a coacd decomposition
+starting and ending, :mod:`sim.body`) are shown on stderr like the commands' own messages.
 """
 
 from __future__ import annotations
 
 import importlib
+import logging
 import sys
 
 import click
@@ -33,6 +35,7 @@ COMMANDS = {
     "drop": "ppgp.cli.drop_cmd:drop_command",
     "evaluate": "ppgp.cli.evaluate_cmd:evaluate_command",
     "grippers": "ppgp.cli.grippers_cmd:grippers_command",
+    "inspect": "ppgp.cli.inspect_cmd:inspect_command",
     "label": "ppgp.cli.label_cmd:label_command",
     "mask": "ppgp.cli.mask_cmd:mask_command",
     "nested": "ppgp.cli.label_cmd:nested_command",
@@ -44,6 +47,27 @@ COMMANDS = {
 }
 
 
+LAYERS = ("grippers", "planner", "sim")
+"""The packages whose INFO log records (e.g. sim.body's "decomposing ... with coacd") the
+command line shows on stderr, through :func:`say`."""
+
+
+class _SayHandler(logging.Handler):
+    """A logging handler that shows each record's message with :func:`say`."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        say(record.getMessage())
+
+
+def show_layer_logs() -> None:
+    """Route the layers' INFO records to :func:`say` (once per process)."""
+    for name in LAYERS:
+        logger = logging.getLogger(name)
+        if not any(isinstance(h, _SayHandler) for h in logger.handlers):
+            logger.addHandler(_SayHandler())
+            logger.setLevel(logging.INFO)
+
+
 class PpgpGroup(click.Group):
     """A click group that turns user errors into one line on stderr and exit status 2.
 
@@ -52,6 +76,7 @@ class PpgpGroup(click.Group):
     """
 
     def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
+        show_layer_logs()
         try:
             status = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
         except click.UsageError as err:

@@ -12,7 +12,8 @@ import math
 import click
 
 from planner.errors import PpgpError
-from planner.jsonio import write_json_atomic
+from planner.jsonio import write_bytes_atomic, write_json_atomic
+from planner.owner.label_preview import check_mesh_suffix, coloured_mesh, preview_png
 from planner.owner.labels import (
     check_nested,
     labels_document,
@@ -34,13 +35,16 @@ azimuth AZ (about the file's +z, from +x) and elevation EL (above its xy plane),
 with a perspective camera (viser's model, vertical --fov) framing the part, and the k-th --rect
 U0 V0 U1 V1 (normalized screen coordinates: 0 0 is the upper-left corner, 1 1 the lower-right)
 picks the triangles whose centroid projects inside; --visible-only keeps, in every view, only
-those whose centroid the camera sees.
+those whose centroid the camera sees. A selector that selects no triangle is an error that
+gives the part's bounding box in the file frame ('ppgp inspect PART' shows it too). --preview
+draws the label before anything is masked.
 
 {PART_HELP}"""
 
 
 def _selectors(boxes, spheres, face_files, features, views, rects, visible_only, fov, aspect):
-    """Canonical selector records from the command-line options, in the order of --help."""
+    """Canonical selector records from the command-line options, in the order of --help, and
+    the name of each on the command line (``--box 2``, ``--feature bore``, ...)."""
     if len(views) != len(rects):
         raise PpgpError(f"{len(views)} --view but {len(rects)} --rect: give one --rect "
                         "U0 V0 U1 V1 after each --view AZ EL")
@@ -53,7 +57,12 @@ def _selectors(boxes, spheres, face_files, features, views, rects, visible_only,
     selectors += [{"kind": "view", "azimuth": az, "elevation": el, "rect": list(rect),
                    "visible_only": visible_only, "fov_y": math.radians(fov), "aspect": aspect}
                   for (az, el), rect in zip(views, rects)]
-    return [normalize_selector(s) for s in selectors]
+    names = [f"--box {k}" for k in range(1, len(boxes) + 1)]
+    names += [f"--sphere {k}" for k in range(1, len(spheres) + 1)]
+    names += [f"--faces {f}" for f in face_files]
+    names += [f"--feature {n}" for n in features]
+    names += [f"--view {k} with --rect {k}" for k in range(1, len(views) + 1)]
+    return [normalize_selector(s) for s in selectors], names
 
 
 def _describe(record: dict) -> str:
@@ -100,14 +109,30 @@ def _describe(record: dict) -> str:
               show_default=True, help="Width / height of the --view screen.")
 @click.option("-o", "--output", type=click.Path(dir_okay=False), required=True,
               help="Where to write labels.json (format ppgp.labels/1, see README).")
+@click.option("--preview", type=click.Path(dir_okay=False), default=None, metavar="PNG",
+              help="Also write a PNG of the part, private faces red and public grey: each "
+                   "--view with its --rect (up to four), then iso views.")
+@click.option("--preview-mesh", type=click.Path(dir_okay=False), default=None,
+              metavar="MESH", help="Also write the part (file frame and units) with a colour "
+                                   "per face, private red and public grey (.ply or .glb).")
 def label_command(part, units, max_faces, boxes, spheres, face_files, features, views, rects,
-                  visible_only, fov, aspect, output):
-    selectors = _selectors(boxes, spheres, face_files, features, views, rects, visible_only,
-                           fov, aspect)
+                  visible_only, fov, aspect, output, preview, preview_mesh):
+    if preview is not None and not preview.lower().endswith(".png"):
+        raise PpgpError(f"--preview {preview!r}: give a file name ending in .png")
+    mesh_type = check_mesh_suffix(preview_mesh) if preview_mesh is not None else None
+    selectors, names = _selectors(boxes, spheres, face_files, features, views, rects,
+                                  visible_only, fov, aspect)
     loaded = open_part(part, units, max_faces)
     masks = [select(loaded, s) for s in selectors]
-    labels = labels_from_masks(loaded, selectors, masks)
+    labels = labels_from_masks(loaded, selectors, masks, names)
+    pictures = []
+    if preview is not None:
+        pictures.append((preview, preview_png(loaded, labels)))
+    if mesh_type is not None:
+        pictures.append((preview_mesh, coloured_mesh(loaded, labels, mesh_type)))
     write_json_atomic(output, labels_document(loaded, labels))
+    for path, data in pictures:
+        write_bytes_atomic(path, data)
     for record, mask in zip(selectors, masks):
         say(f"{_describe(record)}: {int(mask.sum())} faces")
     total = len(labels.private)
@@ -116,6 +141,8 @@ def label_command(part, units, max_faces, boxes, spheres, face_files, features, 
     elif labels.count == total:
         say("warning: every face is private; masking will refuse these labels")
     say(f"{labels.count} of {total} faces private, gamma = {labels.gamma:.4f} -> {output}")
+    for path, _ in pictures:
+        say(f"preview -> {path}")
 
 
 @click.command("nested", help="Check that labels of PART are nested: each file's private faces "
