@@ -7,6 +7,7 @@ read by trimesh (file frame, file units), mapped to the loaded part by ``part.so
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -338,11 +339,12 @@ def test_check_nested(flange):
 @pytest.mark.parametrize("name", ["gello_franka_l6", "odri_frame_connector", "tm_featuretype"])
 def test_growing_spheres_give_nested_private_sets_and_non_decreasing_gamma(name):
     part = load_part(shared_path(name))
-    lo, hi = part.mesh.bounds
-    corner = part.to_file_frame(lo[None])[0].tolist()
-    size = float(np.linalg.norm(hi - lo)) / part.scale_to_m
-    sequence = [make_labels(part, [{"kind": "sphere", "center": corner, "radius": f * size}])
-                for f in (0.2, 0.4, 0.6, 0.8, 1.0)]
+    lo, _ = part.mesh.bounds
+    corner = part.to_file_frame(lo[None])[0]
+    reach = np.linalg.norm(part.to_file_frame(part.mesh.triangles_center) - corner, axis=1)
+    radii = np.quantile(reach, [0.05, 0.25, 0.5, 0.75, 1.0])  # each sphere selects some faces
+    sequence = [make_labels(part, [{"kind": "sphere", "center": corner.tolist(),
+                                    "radius": float(r)}]) for r in radii]
     check_nested(sequence)
     for smaller, larger in zip(sequence, sequence[1:]):
         assert not np.any(smaller.private & ~larger.private)
@@ -358,8 +360,9 @@ def test_cli_writes_the_labels_of_the_api(tmp_path, shared, shared_raw):
     faces_file = tmp_path / "faces.txt"
     faces_file.write_text("3, 4\n 10\n")
     out = tmp_path / "labels.json"
+    center = shared_raw.triangles_center[len(shared_raw.faces) // 2].tolist()
     args = ["label", shared_path(SHARED), "--units", "mm", "--box", *lower, *upper,
-            "--sphere", 30, 5, 0, 4, "--faces", faces_file, "--view", 45, 30,
+            "--sphere", *center, 4, "--faces", faces_file, "--view", 45, 30,
             "--rect", 0.1, 0.1, 0.4, 0.5, "--visible-only", "-o", out]
     result = run_cli(*args)
     assert result.exit_code == 0, result.stderr
@@ -367,7 +370,7 @@ def test_cli_writes_the_labels_of_the_api(tmp_path, shared, shared_raw):
     document = json.loads(out.read_text())
     expected = make_labels(shared, [
         {"kind": "box", "min": lower, "max": upper},
-        {"kind": "sphere", "center": [30, 5, 0], "radius": 4},
+        {"kind": "sphere", "center": center, "radius": 4},
         {"kind": "faces", "indices": [3, 4, 10]},
         {"kind": "view", "azimuth": 45, "elevation": 30, "rect": [0.1, 0.1, 0.4, 0.5],
          "visible_only": True},
@@ -458,3 +461,82 @@ def test_labels_dataclass_is_a_frozen_snapshot(flange):
     labels = Labels(flange.sha256, mask, ({"kind": "faces", "indices": []},), 0.0)
     mask[0] = True
     assert not labels.private[0]
+
+
+# ---- a selector that selects nothing is an error ----------------------------------------------
+
+
+def _bbox_in(message):
+    """The two corners ((3,) float each) of 'the bounding box ... is [a b c] to [d e f]'."""
+    corners = re.findall(r"\[([^\]]+)\]", message.split("bounding box in the file frame is")[1])
+    return [np.array(c.split(), dtype=float) for c in corners[:2]]
+
+
+def test_a_box_in_millimetres_on_a_metre_file_is_refused_with_the_bounding_box(tmp_path):
+    path = shared_path("ariac_sensor")
+    out = tmp_path / "labels.json"
+    result = run_cli("label", path, "--units", "m", "--box", 36, -26, 9, 76, 26, 61, "-o", out)
+    assert_user_error(result, "--box 1 selects no triangle", "it lies outside the part",
+                      "give the box in those units")
+    message = result.stderr.strip().splitlines()[-1]
+    assert "] m;" in message
+    lower, upper = _bbox_in(message)
+    bounds = trimesh.load(str(path), force="mesh").bounds  # the file's own frame and units
+    assert np.allclose(lower, bounds[0], rtol=1e-5, atol=1e-9)
+    assert np.allclose(upper, bounds[1], rtol=1e-5, atol=1e-9)
+    assert not out.exists()
+    # the same box in the file's units selects the sensor's peg
+    ok = run_cli("label", path, "--units", "m", "--box", 0.036, -0.026, 0.009, 0.076, 0.026, 0.061, "-o", out)
+    assert ok.exit_code == 0, ok.stderr
+    assert json.loads(out.read_text())["private_count"] > 0
+
+
+def test_a_box_in_metres_on_a_millimetre_file_names_millimetres(tmp_path, shared_raw):
+    box = [0.044, -0.011, -0.018, 0.07, 0.028, 0.018]
+    centroids = shared_raw.triangles_center
+    assert not np.any(np.all((centroids >= box[:3]) & (centroids <= box[3:]), axis=1))
+    result = run_cli("label", shared_path(SHARED), "--units", "mm", "--box", *box, "-o",
+                     tmp_path / "l.json")
+    assert_user_error(result, "--box 1 selects no triangle (no face centroid is inside it)",
+                      "] mm;")
+    lower, upper = _bbox_in(result.stderr)
+    assert np.allclose(lower, shared_raw.bounds[0], rtol=1e-5)
+    assert np.allclose(upper, shared_raw.bounds[1], rtol=1e-5)
+
+
+def test_an_empty_sphere_among_good_selectors_is_named_and_nothing_is_written(tmp_path):
+    path = shared_path("tm_featuretype")  # inches
+    raw = trimesh.load(str(path), force="mesh")
+    far = raw.bounds[1] + 1.0
+    out, preview = tmp_path / "labels.json", tmp_path / "labels.png"
+    result = run_cli("label", path, "--units", "in", "--box", -2.5, -0.8, 0.49, -1.7, 0.8, 0.99,
+                     "--sphere", *far, 0.5, "--preview", preview, "-o", out)
+    assert_user_error(result, "--sphere 1 selects no triangle (it lies outside the part)",
+                      "] inches;")
+    lower, upper = _bbox_in(result.stderr)
+    assert np.allclose([lower, upper], raw.bounds, rtol=1e-5, atol=1e-9)
+    assert not out.exists() and not preview.exists()
+
+
+def test_a_rect_beside_the_part_and_an_empty_faces_file_are_refused(tmp_path, cube):
+    path = tmp_path / "cube.stl"
+    trimesh.creation.box(extents=[40.0, 40.0, 40.0]).export(path)
+    out = tmp_path / "l.json"
+    # the corner of the screen lies outside the framed bounding sphere's disc
+    result = run_cli("label", path, "--units", "mm", "--view", 20, 30,
+                     "--rect", 0, 0, 0.1, 0.1, "-o", out)
+    assert_user_error(result, "--view 1 with --rect 1 selects no triangle",
+                      "[-20 -20 -20] to [20 20 20] mm")
+    empty = tmp_path / "none.txt"
+    empty.write_text("\n")
+    result = run_cli("label", path, "--units", "mm", "--faces", empty, "-o", out)
+    assert_user_error(result, f"--faces {empty} selects no triangle (it lists no face index)")
+    assert not out.exists()
+
+
+def test_make_labels_refuses_a_selector_that_selects_nothing(flange):
+    box = {"kind": "box", "min": [1.0, 1.0, 1.0], "max": [2.0, 2.0, 2.0]}
+    with pytest.raises(PpgpError, match=r"selector 2 \(box\) selects no triangle") as err:
+        make_labels(flange, [{"kind": "feature", "name": "centre_bore"}, box])
+    assert "[-0.05 -0.05 0] to [0.05 0.05 0.022] m" in str(err.value)
+    assert make_labels(flange, []).count == 0  # no selector: the unmasked baseline
