@@ -486,7 +486,8 @@ def test_a_box_in_millimetres_on_a_metre_file_is_refused_with_the_bounding_box(t
     assert np.allclose(upper, bounds[1], rtol=1e-5, atol=1e-9)
     assert not out.exists()
     # the same box in the file's units selects the sensor's peg
-    ok = run_cli("label", path, "--units", "m", "--box", 0.036, -0.026, 0.009, 0.076, 0.026, 0.061, "-o", out)
+    ok = run_cli("label", path, "--units", "m", "--box", 0.036, -0.026, 0.009, 0.076, 0.026,
+                 0.061, "-o", out)
     assert ok.exit_code == 0, ok.stderr
     assert json.loads(out.read_text())["private_count"] > 0
 

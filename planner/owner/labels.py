@@ -4,8 +4,9 @@ The paper's labelling tool marks a triangle private when it "projects within" a 
 drags over the part; ``gamma`` = Area(private) / Area(mesh) measures the degree of privacy.
 Here a label is made from selectors, combined by union; no selector means nothing is private
 (the unmasked baseline), and a selector that selects no face is an error naming the part's
-file-frame bounding box (a box in the wrong units would otherwise send the part unmasked). Faces are those of ``part.mesh`` as :func:`load_part` makes them
-(after its repairs), in its order.
+file-frame bounding box (a box in the wrong units would otherwise send the part unmasked).
+Faces are those of ``part.mesh`` as :func:`load_part` makes them (after its repairs), in its
+order.
 
 Selectors (dicts with a ``kind``; :func:`normalize_selector` validates one and returns its
 canonical record, the form kept in :class:`Labels` and in labels.json):
@@ -427,14 +428,16 @@ def gamma_of(part: Part, private: np.ndarray) -> float:
 UNIT_NAMES = {"m": "m", "cm": "cm", "mm": "mm", "in": "inches"}
 
 
-def _numbers(values: Sequence[float]) -> str:
-    return "[" + " ".join(f"{v:.6g}" for v in values) + "]"
+def _numbers(values: Sequence[float], size: float) -> str:
+    """``[x y z]`` to 6 digits; within 1e-9 of ``size`` of 0 (frame round-off) shows as 0."""
+    return "[" + " ".join(f"{v if abs(v) > 1e-9 * size else 0.0:.6g}" for v in values) + "]"
 
 
 def _selects_nothing(part: Part, record: dict, name: str) -> PpgpError:
     """The error for a selector (canonical ``record``, called ``name``) that picked no face:
     it names the part's file-frame bounding box, the frame and units of --box and --sphere."""
     lower, upper = file_bounds(part)
+    size = float(np.max(upper - lower))
     kind = record["kind"]
     if kind == "box":
         outside = bool(np.any(np.asarray(record["min"]) > upper)
@@ -457,10 +460,10 @@ def _selects_nothing(part: Part, record: dict, name: str) -> PpgpError:
     else:
         why = "the feature has no face in the part as ppgp loads it"
         todo = "choose another feature"
+    bounds = f"{_numbers(lower, size)} to {_numbers(upper, size)} {UNIT_NAMES[part.units]}"
     return PpgpError(
         f"{name} selects no triangle ({why}); the part's bounding box in the file frame is "
-        f"{_numbers(lower)} to {_numbers(upper)} {UNIT_NAMES[part.units]}; {todo} (no "
-        "selector at all gives the unmasked baseline)")
+        f"{bounds}; {todo} (no selector at all gives the unmasked baseline)")
 
 
 def labels_from_masks(part: Part, selectors: Sequence[Mapping], masks: Sequence[np.ndarray],

@@ -40,8 +40,7 @@ def _units_record(part: Part, units_option: str, lower: np.ndarray, upper: np.nd
         how = "given"
     else:
         how = "guessed"
-    record = {"units": part.units, "how": how, "largest_extent": largest,
-              "scale_to_m": part.scale_to_m}
+    record = {"how": how, "largest_extent": largest}
     if how == "guessed":
         record["rule"] = UNITS_RULE
     else:
@@ -106,13 +105,15 @@ def inspect_document(part: Part, units_option: str = "auto",
     }
 
 
-def _vector(values) -> str:
-    return " ".join(f"{v:.6g}" for v in values)
-
-
 def _text(doc: dict) -> list[str]:
-    """The plain-text report of an inspect document, one line each."""
+    """The plain-text report of an inspect document, one line each; coordinates within 1e-9
+    of the part's size of 0 (round-off of the part frame's round trip) show as 0."""
     unit = UNIT_NAMES[doc["units"]]
+    size = float(np.max(doc["bbox_file"]["extents"]))
+
+    def _vector(values) -> str:
+        return " ".join(f"{v if abs(v) > 1e-9 * size else 0.0:.6g}" for v in values)
+
     choice = doc["units_choice"]
     if choice["how"] == "guessed":
         how = (f"guessed from the largest extent {choice['largest_extent']:.6g} "
