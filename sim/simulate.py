@@ -61,19 +61,13 @@ from grippers import ParallelJawGripper
 from grippers.errors import GripperError
 from planner.errors import PpgpError
 from planner.jsonio import loads_strict
-from sim.body import DEFAULT_THRESHOLD
+from planner.validate import check_real, is_int as _is_int, is_real as _is_number, pool_size
+from sim.body import DEFAULT_DENSITY, DEFAULT_THRESHOLD
 from sim.threads import THREAD_VARIABLES, single_threaded_children
-from sim.trial_log import FORMAT, TrialLog
+from sim.trial_log import FORMAT, OUTCOMES, TrialLog
 from sim.true_collision import TrueCollision
 
 GRASPS_FORMAT = "ppgp.grasps/1"
-DEFAULT_DENSITY = 1200.0
-"""kg/m^3, the default density of the true part body (about that of a moulded plastic)."""
-
-OUTCOMES = ("success", "approach_collision_part", "approach_collision_table", "missed",
-            "dropped", "unstable_pose", "sim_error")
-"""The trial outcomes of :func:`sim.trial.run_trial`."""
-
 COLLISION_OUTCOMES = ("approach_collision_part", "approach_collision_table")
 
 MAX_GRASPS_BYTES = 1 << 30
@@ -110,15 +104,6 @@ class GraspsFile:
     backoff: float
     clearance: float
     poses: tuple
-
-
-def _is_int(value: Any) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool)
-
-
-def _is_number(value: Any) -> bool:
-    return (isinstance(value, (int, float)) and not isinstance(value, bool)
-            and math.isfinite(value))
 
 
 def _show(value: Any) -> str:
@@ -528,13 +513,11 @@ def simulate(part, grasps: GraspsFile, output: str | os.PathLike, *,
     options) and WorkerCrashed if a worker process died (the rows written are kept).
     """
     say = say or (lambda message: None)
-    if not _is_int(workers) or workers < 1:
-        raise PpgpError(f"--workers {workers!r}: the number of workers must be an integer >= 1")
-    if not _is_number(density) or density <= 0:
-        raise PpgpError(f"--density {density!r}: the density must be a number > 0 (kg/m^3)")
-    if not _is_number(coacd_threshold) or not 0.0 < coacd_threshold <= 1.0:
-        raise PpgpError(f"--coacd-threshold {coacd_threshold!r}: give a number in (0, 1] "
-                        f"(default {DEFAULT_THRESHOLD})")
+    pool_size(workers, 1)  # refuse a bad count before the work
+    check_real(density, "--density", "the density in kg/m^3", 0.0, low_open=True,
+               hint=f"e.g. {DEFAULT_DENSITY:g}")
+    check_real(coacd_threshold, "--coacd-threshold", "the coacd threshold", 0.0, 1.0,
+               low_open=True, hint=f"e.g. {DEFAULT_THRESHOLD:g}")
     check_part(grasps, part)
     tasks = select_tasks(grasps, max_grasps, seed)
     run = {"run_seed": seed, "shake": bool(shake), "density": float(density),
@@ -559,7 +542,7 @@ def simulate(part, grasps: GraspsFile, output: str | os.PathLike, *,
                        for pose_id, T_table_part in
                        {t.pose_id: t.T_table_part for t in todo}.items()}
             args = (physics.run_trial, body, grasps.gripper_dict, settings)
-            workers = min(workers, len(todo))
+            workers = pool_size(workers, len(todo))
             if workers == 1:
                 results = _run_in_process(
                     todo, lambda task: run_trial_task(*args, task, settled[task.pose_id]))

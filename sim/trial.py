@@ -2,8 +2,8 @@
 
 :func:`run_trial` is a pure function of (part body, gripper, pose, grasp, settings, seed) to
 one JSON-ready row. Every call rebuilds the scene from scratch (``resetSimulation`` on this
-process's DIRECT client, then plane, part, gripper) and never uses saveState/restoreState, so
-the same inputs give the same row (bitwise, every key but ``wall_time``) in any process. The
+process's :class:`sim.world.World`, then plane, part, gripper) and never uses
+saveState/restoreState, so the same inputs give the same row (bitwise, every key but ``wall_time``) in any process. The
 settling (step 1) depends on the pose only: :func:`settle_pose` computes it in a scene of its
 own, a runner does so once per pose and passes it to every trial of the pose (``settled=``),
 and a trial given none settles first itself, with the same result.
@@ -50,7 +50,7 @@ Trial, in order
    ``approach_nudge`` (2 mm) or turned by more than ``approach_nudge_angle`` (2 degrees) from
    its settled pose is ``approach_collision_part`` too.
 5. Close: the fingers close at ``max_finger_speed`` (position control) until both touch the
-   part, or they stall, or ``close_time`` (0.6 s) passes; then they squeeze with the gripper's
+   part, or they stall (``stall_speed``, ``stall_steps``), or ``close_time`` (0.6 s) passes; then they squeeze with the gripper's
    ``max_grip_force`` per finger (a joint force while both touch, raised over
    ``squeeze_ramp`` 0.1 s) for ``squeeze_time`` (0.2 s). ``missed`` if a finger then has no
    contact with the part (``contact_distance``, 0.2 mm).
@@ -61,12 +61,10 @@ Trial, in order
    boxes of the part and of the gripper's links are all more than ``table_clearance``
    (0.01 m) above the table, the table is taken out of the world (and put back, the same,
    when one comes lower): PyBullet otherwise tests every coacd piece against the infinite
-   plane in every step, 15 % of a trial on a 191-piece part, and nothing within reach of one
-   step is lost (1 cm in a step is 2.4 m/s). Removing the body keeps the finger-part
-   contacts; ``setCollisionFilterPair`` threw them away with their friction anchors (6 more
-   drops in 120 trials) and a collision mask did not drop the existing pair. Every
-   ``check_every`` (12) steps the finger-part contacts are read; none at two checks in a row
-   ends the trial early as ``dropped``.
+   plane in every step, and nothing within reach of one step is lost (1 cm in a step is
+   2.4 m/s). The table is removed as a body, which keeps the finger-part contacts and their
+   friction anchors. Every ``check_every`` (12) steps the finger-part contacts are read;
+   none at ``lost_checks`` (2) checks in a row ends the trial early as ``dropped``.
 7. Outcome: ``success`` if at the end both fingers touch the part and its centre of mass rose
    by at least ``success_fraction`` (0.5) of the lift (a part that swings or slides in the
    grasp but stays held is lifted); otherwise ``dropped``. ``sim_error`` if PyBullet raised
@@ -85,31 +83,10 @@ lifted), ``contacts_end`` (finger-part contact points at the end), ``steps`` (si
 ``error`` (None or a message), ``wall_time`` (s; the only key that differs between identical
 runs).
 
-Speed (``benchmarks/bench_trials.py``, one core, process CPU, 50 solver iterations, 240 Hz,
-franka_hand, 40 planned grasps each, each pose settled once): about 400-450 steps for a lifted
-grasp. At the default coacd threshold 0.02: 43 trials/s on a 1-piece box, 18.4 on
-builtin:flange (66 pieces), 8.4 on gello_franka_l6 (111), 9.0 on so101_motor_holder (176),
-10.7 on ariac_pump_body (201), 4.1 on tm_angle_block (314); at threshold 0.05 12.4 on
-so101_motor_holder (80 pieces; 6.8 before the changes below with 84) and 11.2 on
-tm_angle_block (90). A step costs about 10 us per contact point between gripper and part at
-50 iterations (Bullet's multibody solver: 46 points in the hold on tm_angle_block's 314
-pieces, 6 on a 16-piece part) and loading the part about 0.3 ms per piece, so the cost
-follows the pieces the fingers touch. What was taken out, measured on so101_motor_holder
-(84 pieces) unless said: settling in every trial (now once per pose), stepping the free
-stretch of the approach (half of the approach steps), the part and the table as multibodies
-(rigid bodies now: 10 % faster), visual shapes (3 ms a load), and the lifted part's tests
-against the infinite table plane (on ariac_pump_body's 201 pieces, in one back-to-back
-comparison on a loaded machine, 8.7 to 9.8 trials/s with the same outcomes; the benchmark
-table in the README has 10.7). Outcomes against the harness before: so101_motor_holder 40 of 40 the same;
-gello_franka_l6 118 of 120 lifted against 117; odri_camera_mount 109 of 120 against 115 (the
-old harness with the gripper moved by 10-100 um: 112-115; each change alone: 112-113);
-ariac_pump_body 2 of 40 approach collisions became lifts; gello_xarm7_l4 12 of 40 changed,
-where a 10 um nudge of the gripper alone changes 9 (its grasps are chaotic).
-
-Clients: one DIRECT client per process, created on first use inside that process (a new one
-after a fork), reset at every trial. Nothing is created at import, so spawn-started workers
-are safe; the inputs (:class:`~sim.body.PartBody`, gripper dict, grasp dict, settings) are
-small and picklable.
+Clients: each process's one PyBullet world (:func:`sim.world.process_world`, a DIRECT client
+created on first use inside the process), emptied at every trial. Nothing is created at
+import, so spawn-started workers are safe; the inputs (:class:`~sim.body.PartBody`, gripper
+dict, grasp dict, settings) are small and picklable.
 """
 
 from __future__ import annotations
@@ -120,17 +97,12 @@ import time
 from dataclasses import asdict, dataclass
 
 import numpy as np
-from sim.quiet_pybullet import p
 
 from grippers import ParallelJawGripper
 from planner.errors import PpgpError
-from sim.body import (
-    DEFAULT_MU,
-    PartBody,
-    load_part_body,
-    matrix_to_quaternion,
-    pose_matrix,
-)
+from planner.rotations import rotation_matrix
+from planner.validate import check_bool, check_int, check_real
+from sim.body import DEFAULT_MU, PartBody, matrix_to_quaternion
 from sim.gripper_body import (
     DEFAULT_FLIGHT_SPEED,
     DEFAULT_GEAR_FORCE,
@@ -139,11 +111,7 @@ from sim.gripper_body import (
     drive_mass,
     gripper_urdf_path,
 )
-
-OUTCOMES = ("success", "approach_collision_part", "approach_collision_table", "missed",
-            "dropped", "unstable_pose", "sim_error")
-"""Every value of a row's ``outcome``."""
-
+from sim.world import World, process_world
 
 @dataclass(frozen=True)
 class TrialSettings:
@@ -181,6 +149,12 @@ class TrialSettings:
     Perturbation (drawn from the trial's seed): ``gripper_translation_sigma`` m and
     ``gripper_rotation_sigma`` rad, Gaussian noise on ``T_part_gripper``; 0 by default (the
     nominal grasp; the seed then changes nothing).
+
+    World and stopping rules: ``gravity`` 9.81 m/s^2 along -z; the closing motion stalls when
+    both fingers move slower than ``stall_speed`` (0.1) times ``max_finger_speed`` for
+    ``stall_steps`` (3) steps in a row (and at least that many steps after it began); the
+    lift ends early as ``dropped`` after ``lost_checks`` (2) finger-part checks in a row find
+    no contact.
     """
 
     time_step: float = 1.0 / 240.0
@@ -223,26 +197,24 @@ class TrialSettings:
     flight_speed: float = DEFAULT_FLIGHT_SPEED
     gripper_translation_sigma: float = 0.0
     gripper_rotation_sigma: float = 0.0
+    gravity: float = 9.81
+    stall_speed: float = 0.1
+    stall_steps: int = 3
+    lost_checks: int = 2
 
     def __post_init__(self) -> None:
         for name, value in asdict(self).items():
+            option = f"trial setting {name}"
             if name == "shake":
-                if not isinstance(value, bool):
-                    raise PpgpError(f"trial setting shake must be true or false (got {value!r})")
-                continue
-            if isinstance(value, bool) or not isinstance(value, (int, float)) \
-                    or not math.isfinite(value) or value < 0:
-                raise PpgpError(f"trial setting {name} = {value!r}: give a finite number >= 0")
-        for name in ("time_step", "solver_iterations", "mu", "settle_time", "approach_speed",
-                     "close_time", "lift_time", "check_every", "palm_force", "gear_force",
-                     "flight_speed"):
-            if getattr(self, name) <= 0:
-                raise PpgpError(f"trial setting {name} = {getattr(self, name)!r}: must be > 0")
-        for name in ("solver_iterations", "check_every"):
-            if not isinstance(getattr(self, name), int):
-                raise PpgpError(f"trial setting {name} must be an integer")
-        if not 0.0 < self.success_fraction <= 1.0:
-            raise PpgpError("trial setting success_fraction must be in (0, 1]")
+                check_bool(value, "--shake")
+            elif name in _INTEGER_SETTINGS:
+                check_int(value, option, "a count", low=1)
+            elif name == "success_fraction":
+                check_real(value, option, "a fraction", 0.0, 1.0, low_open=True)
+            elif name in _POSITIVE_SETTINGS:
+                check_real(value, option, "a value", 0.0, low_open=True)
+            else:
+                check_real(value, option, "a value", 0.0)
 
     def to_dict(self) -> dict:
         """The settings as a JSON-ready dict (to record next to trial rows)."""
@@ -253,57 +225,32 @@ class TrialSettings:
         return max(1, math.ceil(seconds / self.time_step - 1e-9))
 
 
-# ------------------------------------------------------------------------- client and scene
-
-_CLIENT: dict = {}
-
-
-def _client() -> int:
-    """This process's DIRECT client (created on first use, again after a fork)."""
-    pid = os.getpid()
-    if _CLIENT.get("pid") != pid or not p.isConnected(_CLIENT["id"]):
-        _CLIENT["id"] = p.connect(p.DIRECT)
-        _CLIENT["pid"] = pid
-    return _CLIENT["id"]
+_INTEGER_SETTINGS = ("solver_iterations", "check_every", "stall_steps", "lost_checks")
+_POSITIVE_SETTINGS = ("time_step", "mu", "settle_time", "approach_speed", "close_time",
+                      "lift_time", "palm_force", "gear_force", "flight_speed", "gravity",
+                      "stall_speed")
 
 
-def _new_scene(settings: TrialSettings) -> tuple[int, int]:
-    """Reset this process's client to an empty world with the table; (client, plane id)."""
-    c = _client()
-    p.resetSimulation(physicsClientId=c)
-    p.setGravity(0, 0, -9.81, physicsClientId=c)
-    p.setPhysicsEngineParameter(fixedTimeStep=settings.time_step,
-                                numSolverIterations=settings.solver_iterations, numSubSteps=0,
-                                deterministicOverlappingPairs=1, physicsClientId=c)
-    return c, _add_table(c, settings)
+# ------------------------------------------------------------------------------ the scene
+
+def _new_scene(settings: TrialSettings) -> tuple[World, int]:
+    """This process's world, emptied, with the table; (world, plane id)."""
+    world = process_world()
+    world.reset(settings.time_step, settings.solver_iterations, settings.gravity)
+    return world, _add_table(world, settings)
 
 
-def _add_table(c: int, settings: TrialSettings) -> int:
-    """The static plane z = 0 (a rigid body) with the table's friction; its body id."""
-    shape = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=c)
-    plane = p.createMultiBody(0, shape, useMaximalCoordinates=True, physicsClientId=c)
+def _add_table(world: World, settings: TrialSettings) -> int:
+    """The static plane z = 0 with the table's friction; its body id."""
     # Bullet combines rolling friction as rf_a * mu_b + mu_a * rf_b: set on the table only, the
     # part-table pair gets table_rolling and the finger-part pairs none
     rolling = settings.table_rolling / settings.mu if settings.mu > 0 else 0.0
-    p.changeDynamics(plane, -1, lateralFriction=settings.table_friction,
-                     rollingFriction=rolling, physicsClientId=c)
-    return plane
-
-
-def _state(c: int, uid: int) -> np.ndarray:
-    pos, quat = p.getBasePositionAndOrientation(uid, physicsClientId=c)
-    return pose_matrix(pos, quat)
+    return world.add_plane(settings.table_friction, rolling)
 
 
 def _angle_between(Ra: np.ndarray, Rb: np.ndarray) -> float:
     cos = (np.trace(Ra.T @ Rb) - 1.0) / 2.0
     return float(math.acos(min(1.0, max(-1.0, cos))))
-
-
-def _min_distance(c: int, a: int, b: int, reach: float) -> float:
-    """Smallest signed distance between two bodies (inf when farther than ``reach``)."""
-    pts = p.getClosestPoints(a, b, reach, physicsClientId=c)
-    return min((q[8] for q in pts), default=math.inf)
 
 
 # ------------------------------------------------------------------------------- settling
@@ -320,22 +267,21 @@ def settle_pose(body: PartBody, T_table_part, settings: TrialSettings | None = N
     T = np.array(T_table_part, dtype=float)
     if T.shape != (4, 4) or not np.all(np.isfinite(T)):
         raise PpgpError("T_table_part must be a finite 4x4 transform")
-    c, plane = _new_scene(settings)
-    part = load_part_body(body, c, T, settings.mu, friction_anchor=True)
-    gap = _min_distance(c, part, plane, 1.0)
+    world, plane = _new_scene(settings)
+    part = world.load_part(body, T, settings.mu, friction_anchor=True)
+    gap = world.min_distance(part, plane, 1.0)
     if math.isfinite(gap):
         T[2, 3] -= gap
-        p.resetBasePositionAndOrientation(part, T[:3, 3].tolist(),
-                                          matrix_to_quaternion(T[:3, :3]), physicsClientId=c)
-    placed = _state(c, part)
+        world.set_pose(part, T[:3, 3].tolist(), matrix_to_quaternion(T[:3, :3]))
+    placed = world.pose(part)
     need = settings.steps(settings.rest_time)
     least = settings.steps(settings.settle_min_time)
     limit = settings.steps(settings.settle_time)
     calm, steps, rested = 0, 0, False
     while steps < limit:
-        p.stepSimulation(physicsClientId=c)
+        world.step()
         steps += 1
-        v, w = p.getBaseVelocity(part, physicsClientId=c)
+        v, w = world.velocity(part)
         if math.hypot(*v) < settings.rest_speed and math.hypot(*w) < settings.rest_spin:
             calm += 1
         else:
@@ -343,7 +289,7 @@ def settle_pose(body: PartBody, T_table_part, settings: TrialSettings | None = N
         if calm >= need and steps >= least:
             rested = True
             break
-    settled = _state(c, part)
+    settled = world.pose(part)
     moved = float(np.linalg.norm(settled[:3, 3] - placed[:3, 3]))
     turned = _angle_between(placed[:3, :3], settled[:3, :3])
     unstable = (not rested) or moved > settings.unstable_moved or turned > settings.unstable_turned
@@ -352,15 +298,6 @@ def settle_pose(body: PartBody, T_table_part, settings: TrialSettings | None = N
 
 
 # ------------------------------------------------------------------------------ one trial
-
-
-def _rotation_vector(v: np.ndarray) -> np.ndarray:
-    angle = float(np.linalg.norm(v))
-    if angle < 1e-15:
-        return np.eye(3)
-    k = v / angle
-    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-    return np.eye(3) + math.sin(angle) * K + (1 - math.cos(angle)) * K @ K
 
 
 def _grasp_pose(grasp: dict, settings: TrialSettings, seed: int) -> np.ndarray:
@@ -373,19 +310,9 @@ def _grasp_pose(grasp: dict, settings: TrialSettings, seed: int) -> np.ndarray:
         dt = rng.normal(0.0, settings.gripper_translation_sigma, 3)
         dr = rng.normal(0.0, settings.gripper_rotation_sigma, 3)
         T = T.copy()
-        T[:3, :3] = _rotation_vector(dr) @ T[:3, :3]
+        T[:3, :3] = rotation_matrix(dr) @ T[:3, :3]
         T[:3, 3] += dt
     return T
-
-
-def _worst_contact(c: int, gripper: int, other: int) -> tuple[float, float]:
-    """(deepest penetration m >= 0, largest normal force N) of the gripper's contact points
-    with ``other``, as of the last step."""
-    depth, force = 0.0, 0.0
-    for q in p.getContactPoints(gripper, other, physicsClientId=c):
-        depth = max(depth, -q[8])
-        force = max(force, q[9])
-    return depth, force
 
 
 def _smoothstep(s: float) -> float:
@@ -451,10 +378,10 @@ def _gripper_folder(body: PartBody) -> str:
     return os.path.join(os.path.dirname(os.path.dirname(entry)), "grippers")
 
 
-def _in_gripper(hand: GripperBody, c: int, part: int) -> np.ndarray:
+def _in_gripper(hand: GripperBody, world: World, part: int) -> np.ndarray:
     """The part's centre of mass in the gripper frame (3,)."""
     T = hand.pose()
-    return T[:3, :3].T @ (_state(c, part)[:3, 3] - T[:3, 3])
+    return T[:3, :3].T @ (world.pose(part)[:3, 3] - T[:3, 3])
 
 
 def _simulate(row: dict, body: PartBody, g: ParallelJawGripper, settled: dict,
@@ -472,8 +399,8 @@ def _simulate(row: dict, body: PartBody, g: ParallelJawGripper, settled: dict,
     T_rest = np.array(settled["T_table_part"], dtype=float)
     if T_rest.shape != (4, 4) or not np.all(np.isfinite(T_rest)):
         raise PpgpError("settled T_table_part must be a finite 4x4 transform")
-    c, plane = _new_scene(s)
-    part = load_part_body(body, c, T_rest, s.mu, friction_anchor=True)
+    world, plane = _new_scene(s)
+    part = world.load_part(body, T_rest, s.mu, friction_anchor=True)
 
     # pre-grasp
     T_grasp = T_rest @ T_part_gripper
@@ -481,13 +408,13 @@ def _simulate(row: dict, body: PartBody, g: ParallelJawGripper, settled: dict,
     opening = min(width + s.clearance, g.max_opening)
     T_pre = T_grasp.copy()
     T_pre[:3, 3] -= s.approach_distance * approach
-    hand = GripperBody(c, g, gripper_urdf_path(g, _gripper_folder(body)), T_pre, opening,
+    hand = GripperBody(world.client, g, gripper_urdf_path(g, _gripper_folder(body)), T_pre, opening,
                        palm_force=s.palm_force, gear_force=s.gear_force,
                        finger_mass=drive_mass(g, s.time_step, s.flight_speed))
     # one query per body gives both the penetration here and the free stretch of the approach
     reach = s.approach_distance + s.approach_lead
-    d_part = _min_distance(c, hand.uid, part, reach)
-    d_table = _min_distance(c, hand.uid, plane, reach)
+    d_part = world.min_distance(hand.uid, part, reach)
+    d_table = world.min_distance(hand.uid, plane, reach)
     row["penetration_pregrasp"] = max(0.0, -min(d_part, d_table))
     if row["penetration_pregrasp"] > s.collision_depth:
         return done("approach_collision_part" if d_part <= d_table else "approach_collision_table")
@@ -507,8 +434,8 @@ def _simulate(row: dict, body: PartBody, g: ParallelJawGripper, settled: dict,
         hand.move_position(target.tolist(), quat)
         hand.step()
         steps += 1
-        dp, fp = _worst_contact(c, hand.uid, part)
-        dt, ft = _worst_contact(c, hand.uid, plane)
+        dp, fp = world.worst_contact(hand.uid, part)
+        dt, ft = world.worst_contact(hand.uid, plane)
         row["approach_depth"] = max(row["approach_depth"], dp, dt)
         row["approach_force"] = max(row["approach_force"], fp, ft)
         hit_part = dp > s.collision_depth or fp > s.collision_force
@@ -518,7 +445,7 @@ def _simulate(row: dict, body: PartBody, g: ParallelJawGripper, settled: dict,
             table = hit_table and (not hit_part or dt > dp)
             return done("approach_collision_table" if table else "approach_collision_part")
 
-    now = _state(c, part)
+    now = world.pose(part)
     if (np.linalg.norm(now[:3, 3] - T_rest[:3, 3]) > s.approach_nudge
             or _angle_between(now[:3, :3], T_rest[:3, :3])
             > s.approach_nudge_angle):
@@ -533,9 +460,9 @@ def _simulate(row: dict, body: PartBody, g: ParallelJawGripper, settled: dict,
         steps += 1
         if min(hand.touching(part, s.contact_distance)) > 0:
             break
-        still = still + 1 if max(map(abs, hand.finger_speeds())) < 0.1 * g.max_finger_speed \
-            else 0
-        if still >= 3 and k >= 3:
+        slow = max(map(abs, hand.finger_speeds())) < s.stall_speed * g.max_finger_speed
+        still = still + 1 if slow else 0
+        if still >= s.stall_steps and k >= s.stall_steps:
             break
     hand.squeeze(part, s.contact_distance, ramp_steps=s.steps(s.squeeze_ramp))
     for _ in range(s.steps(s.squeeze_time)):
@@ -547,7 +474,7 @@ def _simulate(row: dict, body: PartBody, g: ParallelJawGripper, settled: dict,
         row["final_opening"] = row["closed_opening"]
         row["contacts_end"] = sum(touching)
         return done("missed")
-    grasped_at = _in_gripper(hand, c, part)
+    grasped_at = _in_gripper(hand, world, part)
 
     # lift, hold, shake
     lift_steps, hold_steps = s.steps(s.lift_time), s.steps(s.hold_time)
@@ -565,25 +492,25 @@ def _simulate(row: dict, body: PartBody, g: ParallelJawGripper, settled: dict,
         hand.move_position(target.tolist(), quat)
         hand.step()
         steps += 1
-        low = min(p.getAABB(part, -1, physicsClientId=c)[0][2], hand.lowest_z())
+        low = min(world.lowest_z(part), hand.lowest_z())
         if table is not None and low > s.table_clearance:  # the table only while in reach
-            p.removeBody(table, physicsClientId=c)
+            world.remove(table)
             table = None
         elif table is None and low <= s.table_clearance:
-            table = _add_table(c, s)
+            table = _add_table(world, s)
         if k % s.check_every == 0:
             lost = lost + 1 if min(hand.held) == 0 else 0
-            if lost >= 2:
+            if lost >= s.lost_checks:
                 dropped_early = True
                 break
 
-    end = _state(c, part)
+    end = world.pose(part)
     if not np.all(np.isfinite(end)):
         row["error"] = "non-finite part pose"
         return done("sim_error")
     row["lift_height"] = float(end[2, 3] - T_rest[2, 3])
     row["final_opening"] = hand.opening()
-    row["slip"] = float(np.linalg.norm(_in_gripper(hand, c, part) - grasped_at))
+    row["slip"] = float(np.linalg.norm(_in_gripper(hand, world, part) - grasped_at))
     touching = hand.touching(part, s.contact_distance)
     row["contacts_end"] = sum(touching)
     lifted = row["lift_height"] >= s.success_fraction * s.lift_distance

@@ -78,6 +78,10 @@ IDENTITY_LABELS = {
 }
 """The identity keys a resumed log must share with the run, and how to name them to the user."""
 
+OUTCOMES = ("success", "approach_collision_part", "approach_collision_table", "missed",
+            "dropped", "unstable_pose", "sim_error")
+"""Every value of a row's ``outcome`` (:func:`sim.trial.run_trial`)."""
+
 
 def _finite_or_none(value: Any) -> Any:
     if isinstance(value, dict):

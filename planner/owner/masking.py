@@ -44,9 +44,9 @@ from planner.errors import PpgpError
 from planner.owner.part import Part
 from planner.owner.replacements import REPLACEMENT_METHODS, private_components
 from planner.owner.zipper import MaskedMesh, closed, public_part, zipper
+from planner.package import METHODS
 from planner.roles import ROLE_PUBLIC
 
-METHODS = ("delete", *REPLACEMENT_METHODS)
 LEAK_DISTANCE = 1e-6  # metres: no private-only vertex may have an output vertex this close
 SWALLOWED_NOTE = 0.01  # report swallowed public area above this fraction of the public area
 

@@ -32,6 +32,7 @@ import trimesh
 from scipy.spatial import ConvexHull, QhullError
 
 from planner.errors import PpgpError
+from planner.rotations import axis_angle_matrix
 
 #: hull planes within this fraction of the part's size of each other are one facet (CAD noise)
 _COPLANAR = 1e-6
@@ -317,9 +318,7 @@ def _rest_transform(normal: np.ndarray, points: np.ndarray, com: np.ndarray) -> 
     rotation = np.eye(3)
     if sine > 0:
         angle = np.arctan2(sine, -n[2])
-        k = axis / sine
-        skew = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
-        rotation = np.eye(3) + np.sin(angle) * skew + (1.0 - np.cos(angle)) * (skew @ skew)
+        rotation = axis_angle_matrix(axis / sine, angle)
     rotation = rotation @ flip
     transform = np.eye(4)
     transform[:3, :3] = rotation

@@ -59,6 +59,7 @@ from planner.service.gripper_pose import approach_for_pose, gripper_frames
 from planner.service.rays import RayScene
 from planner.service.robustness import RobustnessParams, close_jaws, probability_force_closure
 from planner.service.subdivide import subdivide
+from planner.validate import check_int, check_real, pool_size
 
 FORMAT = "ppgp.grasps/1"
 BLOCK = 2000
@@ -95,35 +96,29 @@ class PlanParams:
     robustness: RobustnessParams = field(default_factory=RobustnessParams)
 
     def __post_init__(self) -> None:
-        def bad(name, why):
-            raise PpgpError(f"--{name.replace('_', '-')} {getattr(self, name)!r}: {why}")
-
-        if not _is_int(self.n) or self.n < 1:
-            bad("n", "the number of grasps per pose must be an integer >= 1")
-        if not _finite(self.tau) or not 0.0 <= self.tau <= 1.0:
-            bad("tau", "the robustness threshold must be in [0, 1]")
-        if not _finite(self.eps) or self.eps <= 0.0:
-            bad("eps", "the edge length threshold must be a length > 0 in metres")
-        if not _finite(self.min_prob) or not 0.0 <= self.min_prob < 1.0:
-            bad("min_prob", "the stable pose threshold must be in [0, 1)")
-        if not _finite(self.min_width) or self.min_width < 0.0:
-            bad("min_width", "the narrowest grasp must be a length >= 0 in metres")
-        if not _is_int(self.contact_cap) or self.contact_cap < 1:
-            bad("contact_cap", "the contact cap must be an integer >= 1")
-        if not _is_int(self.seed) or self.seed < 0:
-            bad("seed", "the seed must be an integer >= 0")
+        check_int(self.n, "--n", "the number of grasps per stable pose", low=1)
+        check_real(self.tau, "--tau", "the robustness threshold", 0.0, 1.0, hint="e.g. 0.01")
+        check_real(self.eps, "--eps", "the edge length threshold in metres", 0.0, low_open=True,
+                   hint="e.g. 0.02")
+        check_real(self.min_prob, "--min-prob", "the stable pose threshold", 0.0, 1.0,
+                   high_open=True, hint="e.g. 0.01")
+        check_real(self.min_width, "plan parameter min_width", "the narrowest grasp in metres",
+                   0.0, hint="e.g. 0.002")
+        check_int(self.contact_cap, "plan parameter contact_cap", "the most candidate contacts",
+                  low=1)
+        check_real(self.backoff, "plan parameter backoff",
+                   "the approach distance checked in metres", 0.0, 1.0, hint="e.g. 0.1")
+        check_real(self.clearance, "plan parameter clearance",
+                   "the jaw opening beyond the grasp width in metres", 0.0, 1.0,
+                   hint="e.g. 0.01")
+        check_int(self.seed, "--seed", "the seed", low=0)
+        if not isinstance(self.robustness, RobustnessParams):
+            raise PpgpError(f"plan parameter robustness {self.robustness!r}: give "
+                            "RobustnessParams")
 
     def to_dict(self) -> dict:
         """The parameters as recorded in grasps.json."""
         return asdict(self)
-
-
-def _is_int(value) -> bool:
-    return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
-
-
-def _finite(value) -> bool:
-    return isinstance(value, (int, float, np.floating, np.integer)) and math.isfinite(value)
 
 
 @dataclass(frozen=True)
@@ -332,15 +327,16 @@ def plan_grasps(package: UploadPackage, gripper: ParallelJawGripper, params: Pla
     package : UploadPackage (the masked part; the service never sees the true part)
     gripper : ParallelJawGripper
     params : PlanParams
-    workers : int >= 1, processes for P_F (results do not depend on it)
+    workers : int >= 1, processes for P_F (results do not depend on it), at most one per CPU
+        and per P_F block (:func:`planner.validate.pool_size`)
     timing : record each pose's wall-clock seconds (otherwise ``seconds`` is null, so the
         same inputs give byte-identical documents)
     progress : optional callback(candidates_looked_at, candidates_total) per block
     """
-    if not _is_int(workers) or workers < 1:
-        raise PpgpError(f"--workers {workers!r}: the number of workers must be an integer >= 1")
+    pool_size(workers, 1)  # refuse a bad count before the work
     streams = np.random.SeedSequence(params.seed).spawn(3)
     candidates, notes = _candidates(package, gripper, params, streams)
+    workers = pool_size(workers, math.ceil(len(candidates.widths) / BLOCK))
     checker = CollisionChecker(package.vertices, package.faces, gripper,
                                backoff=params.backoff, clearance=params.clearance)
     cache = _RobustnessCache(package, candidates, gripper, params, streams[_STREAM_PF], workers)

@@ -51,8 +51,19 @@ import numpy as np
 from planner.errors import PpgpError
 from planner.roles import ROLE_PUBLIC
 from planner.service.rays import RayScene
+from planner.validate import check_int, check_real
 
 NOISE_PER_SAMPLE = 10  # xi_o (3), xi_g (3), combined translation (3), friction (1)
+
+BATCH_COLUMNS = 1 << 18
+"""Most noisy closings (grasps x samples) per vectorised step of P_F: the grasps per step
+shrink as ``samples`` grows, so a step's arrays stay near 60 MB whatever the samples."""
+
+MAX_SAMPLES = BATCH_COLUMNS
+"""Most Monte-Carlo samples per grasp: one grasp's noise must fit one step."""
+
+MAX_MU = 10.0
+"""Largest mean friction coefficient accepted (a friction cone of 84 degrees)."""
 
 
 @dataclass(frozen=True)
@@ -75,15 +86,14 @@ class RobustnessParams:
     sigma_mu: float = 0.1
 
     def __post_init__(self):
-        if not _is_integer(self.samples) or self.samples < 1:
-            raise PpgpError(f"robustness samples must be an integer >= 1, got {self.samples!r}")
-        for name in ("mu", "sigma_object_translation", "sigma_object_rotation",
+        check_int(self.samples, "--samples", "the Monte-Carlo samples per grasp", 1, MAX_SAMPLES,
+                  hint="25 is the paper's")
+        check_real(self.mu, "--mu", "the mean friction coefficient", 0.0, MAX_MU,
+                   hint="0.5 is Dex-Net's")
+        for name in ("sigma_object_translation", "sigma_object_rotation",
                      "sigma_gripper_translation", "sigma_gripper_rotation", "sigma_mu"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float, np.number)) \
-                    or not (math.isfinite(value) and value >= 0):
-                raise PpgpError(f"robustness parameter {name} must be a finite number >= 0, "
-                                f"got {value!r}")
+            check_real(getattr(self, name), f"robustness parameter {name}", "a standard deviation",
+                       0.0)
 
 
 def _is_integer(value) -> bool:
@@ -241,7 +251,8 @@ def probability_force_closure(scene: RayScene, roles: np.ndarray, centers: np.nd
     params : RobustnessParams; rng : numpy Generator, advanced by 10 * samples * n float32
         standard normals
     batch : int >= 1, grasps per vectorised step (500-2,000 is fastest; results do not
-        depend on it, see the module docstring)
+        depend on it, see the module docstring), lowered so that a step holds at most
+        :data:`BATCH_COLUMNS` noisy closings
     only : optional (n,) bool, evaluate only these grasps (the others get NaN); the noise of
         every grasp is still drawn, so a grasp's P_F does not depend on which others are
         evaluated (the planner skips grasps that already failed the cheaper collision tests)
@@ -252,6 +263,7 @@ def probability_force_closure(scene: RayScene, roles: np.ndarray, centers: np.nd
         raise PpgpError(f"robustness batch must be an integer >= 1, got {batch!r}")
     public = _public(scene, roles)
     s = params.samples
+    batch = max(1, min(batch, BATCH_COLUMNS // s))
     # Python floats, so that float32 arrays stay float32.
     sigma_t = math.hypot(params.sigma_object_translation, params.sigma_gripper_translation)
     sigma_o, sigma_g = float(params.sigma_object_rotation), float(params.sigma_gripper_rotation)

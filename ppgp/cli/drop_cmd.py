@@ -15,6 +15,7 @@ from ppgp.cli.options import (
     open_part,
     part_options,
 )
+from sim.body import DEFAULT_DENSITY
 
 TOP_POSES = 8
 """How many poses the summary lists (most probable first)."""
@@ -36,7 +37,7 @@ TOP_POSES = 8
 @click.option("--tolerance", type=float, default=10.0, show_default=True,
               help="Largest angle (degrees) between the table normal and a pose's support "
                    "normal for the drop to count for that pose.")
-@click.option("--density", type=float, default=1200.0, show_default=True,
+@click.option("--density", type=float, default=DEFAULT_DENSITY, show_default=True,
               help="Density (kg/m^3) of the simulated part.")
 @cache_option
 @coacd_threshold_option

@@ -9,7 +9,8 @@ from grippers import load_gripper
 from planner.jsonio import write_json_atomic
 from planner.package import read_package
 from planner.service.plan import PlanParams, plan_grasps
-from planner.service.robustness import RobustnessParams
+from planner.service.robustness import MAX_MU, MAX_SAMPLES, RobustnessParams
+from planner.validate import pool_size
 from ppgp.cli.app import say
 
 DEFAULTS = PlanParams()
@@ -31,15 +32,15 @@ def gripper_option(func):
 @click.option("--eps", type=float, default=DEFAULTS.eps, show_default=True,
               help="Subdivide until no edge is longer than this (m).")
 @click.option("--samples", type=int, default=DEFAULTS.robustness.samples, show_default=True,
-              help="Monte-Carlo samples per P_F.")
+              help=f"Monte-Carlo samples per P_F (at most {MAX_SAMPLES}).")
 @click.option("--mu", type=float, default=DEFAULTS.robustness.mu, show_default=True,
-              help="Mean friction coefficient.")
+              help=f"Mean friction coefficient, in [0, {MAX_MU:g}].")
 @click.option("--min-prob", type=float, default=DEFAULTS.min_prob, show_default=True,
               help="Plan the stable poses with at least this probability.")
 @click.option("--seed", type=int, default=DEFAULTS.seed, show_default=True,
               help="Seed of every random step; same inputs and seed, same bytes.")
 @click.option("--workers", type=int, default=1, show_default=True,
-              help="Processes for P_F (results do not depend on it).")
+              help="Processes for P_F (results do not depend on it); at most one per CPU.")
 @click.option("--timing/--no-timing", default=False, show_default=True,
               help="Record each pose's wall-clock seconds in grasps.json (the file is then "
                    "no longer byte-identical across runs).")
@@ -52,10 +53,11 @@ def plan_command(package_path, gripper, n, tau, eps, samples, mu, min_prob, seed
     The planner sees the upload package and nothing else: the masked mesh, its face roles and
     the stable poses. Grasps touch public faces only and are ranked by P_F.
     """
-    package = read_package(package_path)
-    hand = load_gripper(gripper)
     params = PlanParams(n=n, tau=tau, eps=eps, min_prob=min_prob, seed=seed,
                         robustness=RobustnessParams(samples=samples, mu=mu))
+    pool_size(workers, 1)  # a bad count is refused before the package is read
+    package = read_package(package_path)
+    hand = load_gripper(gripper)
     with tqdm(desc="candidates", unit="grasp", unit_scale=True, leave=False,
               disable=None) as bar:
         def progress(looked, total):

@@ -41,7 +41,7 @@ from typing import Any
 
 from planner.errors import PpgpError
 from planner.owner.masking import METHODS
-from sim.body import DEFAULT_THRESHOLD
+from sim.body import DEFAULT_DENSITY, DEFAULT_THRESHOLD
 
 UNITS = ("auto", "m", "cm", "mm", "in")
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
@@ -78,7 +78,7 @@ class Settings:
     min_prob: float = 0.01
     executable_sample: int = 5000
     shake: bool = False
-    density: float = 1200.0
+    density: float = DEFAULT_DENSITY
     coacd_threshold: float = DEFAULT_THRESHOLD
 
     def __post_init__(self) -> None:
