@@ -26,7 +26,7 @@ from grippers.errors import GripperError
 from grippers.geometry import BOX_NAMES, box_corners, box_masses, collision_boxes
 from grippers.model import GRIPPER_FORMAT, ParallelJawGripper
 from grippers.presets import PRESET_DIR, list_presets, load_gripper
-from grippers.urdf import FINGER_JOINT_NAMES, palm_com, urdf_string, write_urdf
+from grippers.urdf import FINGER_JOINT_NAMES, palm_com, urdf_string
 
 __all__ = [
     "BOX_NAMES",
@@ -44,5 +44,4 @@ __all__ = [
     "palm_com",
     "place_fcl_objects",
     "urdf_string",
-    "write_urdf",
 ]

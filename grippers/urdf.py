@@ -31,10 +31,6 @@ of a ``createConstraint`` on link -1 all use the base's inertial frame, which si
 
 from __future__ import annotations
 
-import os
-import tempfile
-from pathlib import Path
-
 import numpy as np
 
 from grippers.geometry import BOX_NAMES, box_masses, collision_boxes
@@ -92,22 +88,6 @@ def urdf_string(gripper: ParallelJawGripper) -> str:
         + "".join(links) + "".join(joints)
         + "</robot>\n"
     )
-
-
-def write_urdf(gripper: ParallelJawGripper, path: str | os.PathLike) -> Path:
-    """Write :func:`urdf_string` to ``path`` atomically (temporary file, then rename)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(urdf_string(gripper))
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
 
 
 def _link(name: str, size: np.ndarray, centre: np.ndarray, mass: float,

@@ -17,7 +17,9 @@ coacd version, the other coacd parameters and this module's format version). An 
 (``ppgp.part_body/1``: parameters, piece count, coacd seconds) and one
 ``part_d<density>.urdf`` per density asked for. An entry is built in a temporary folder beside
 it and renamed into place, so a reader never sees a half-built entry and two processes building
-the same entry at once both end up using one complete copy. Delete the folder to clear it.
+the same entry at once both end up using one complete copy. Folders and files get the modes a
+plain ``mkdir`` and ``open`` give (0755 and 0644 under umask 022), so a cache shared through
+``$PPGP_CACHE`` is readable by every user. Delete the folder to clear it.
 
 Physical model
 --------------
@@ -42,11 +44,8 @@ Physical model
   :func:`shrink_hull`) before it is written: piece plus margin is the piece with edges rounded
   by 1 mm, and a 40 mm box is squeezed at 40.0 mm and rests with its centre 20.0 mm up. A piece
   thinner than twice the margin is shrunk by half its inradius only (``thin_pieces`` in the
-  manifest), so it ends up at most 1 mm thicker. SAT contacts
-  (``URDF_INITIALIZE_SAT_FEATURES`` + ``enableSAT``: exact polyhedra, no margin) were tried
-  and dropped: of 40 planned grasps on a thin-walled part (gello_franka_l6, 3 mm walls) they
-  lifted 29 (fingers tunnelled through the walls), shrunk pieces with GJK 37 (40 with friction
-  anchors), and they ran 4 times slower on an 83-piece part (2.5 against 9.7 trials/s).
+  manifest), so it ends up at most 1 mm thicker. SAT contacts (exact polyhedra, no margin)
+  are not used (the docs say why).
 """
 
 from __future__ import annotations
@@ -65,6 +64,8 @@ from pathlib import Path
 import numpy as np
 
 from planner.errors import PpgpError
+from planner.jsonio import current_umask, write_bytes_atomic
+from planner.validate import check_int, check_real
 
 FORMAT = "ppgp.part_body/1"
 DEFAULT_DENSITY = 1200.0
@@ -72,14 +73,8 @@ DEFAULT_DENSITY = 1200.0
 
 DEFAULT_THRESHOLD = 0.02
 """coacd concavity threshold: smaller gives more, tighter pieces. It decides how well bores,
-slots and fins are represented, and how far the pieces bulge past the true surface (README,
-"Simulation"). Measured on grasps planned on the unmasked part (franka_hand): builtin:flange
-(fingers into the centre bore) lifted 42 of 80 at 0.05 (34 pieces; 38 approach collisions
-with pieces filling the bore) and 73 at 0.02 (66 pieces); ariac_pump_body 39 of 56 at 0.05
-(40 pieces, 17 approach collisions against pieces bulging 0.35-2.4 mm past the true surface)
-and 49 at 0.02 (201 pieces, 7 collisions, 0.4-1.7 mm). Capping the pieces instead
-(``max_convex_hull`` 80 at 0.02) undid it: 13 of 56 lifted. The README's table "Choosing the
-coacd threshold" has the full measurement."""
+slots and fins are represented, and how far the pieces bulge past the true surface (the
+measurements behind the default are in the docs, "Choosing the coacd threshold")."""
 
 DEFAULT_MU = 0.5
 """Effective part friction coefficient (Dex-Net's mean, DESIGN.md)."""
@@ -96,11 +91,8 @@ docstring, "Contacts")."""
 
 _COACD_PARAMS = {"max_convex_hull": -1, "preprocess_mode": "auto", "resolution": 1000,
                  "mcts_nodes": 20, "mcts_iterations": 50, "mcts_max_depth": 2, "merge": True}
-"""coacd parameters other than threshold and seed (part of the cache key). coacd's defaults
-are resolution 2000, mcts_iterations 150, mcts_max_depth 3, which took 27 s on
-builtin:flange at threshold 0.05. At 0.02 (CPU seconds, one core): iterations 50 alone 19.5 s
-(60 pieces, 72 of 80 planned grasps lifted), these 11.8 s (66 pieces, 73 lifted); 4.5-12 s
-on seven of the ten built-in parts (README, "Simulation")."""
+"""coacd parameters other than threshold and seed (part of the cache key); lighter than coacd's
+defaults (resolution 2000, mcts_iterations 150, mcts_max_depth 3), measured in the docs."""
 
 
 @dataclass(frozen=True)
@@ -211,18 +203,6 @@ def _obj_text(vertices: np.ndarray, faces: np.ndarray) -> str:
     return "o piece\n" + "\n".join(lines) + "\n"
 
 
-def _write_atomic(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def urdf_text(pieces: int, mass: float, inertia_diag, mu: float = DEFAULT_MU) -> str:
     """The part URDF: one link, inertial at the origin, one mesh ``<collision>`` per piece."""
     ixx, iyy, izz = (float(v) for v in inertia_diag)
@@ -256,6 +236,7 @@ def _build_entry(final: Path, part, threshold: float, seed: int) -> None:
     final.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{final.name}.", dir=final.parent))
     try:
+        tmp.chmod(0o777 & ~current_umask())  # mkdtemp makes 0700; a shared cache must stay readable
         start = time.perf_counter()
         pieces = _decompose(part.mesh.vertices, part.mesh.faces, threshold, seed)
         seconds = time.perf_counter() - start
@@ -308,12 +289,11 @@ def prepare_part_body(part, cache_dir: str | os.PathLike | None = None,
     A second call with the same part, threshold and seed reuses the cached pieces (no coacd
     run); the URDF of each density is written once.
     """
-    if not (isinstance(density, (int, float)) and math.isfinite(density) and density > 0):
-        raise PpgpError(f"density {density!r}: give a positive density in kg/m^3 (e.g. 1200)")
-    if not (isinstance(threshold, (int, float)) and 0.0 < threshold <= 1.0):
-        raise PpgpError(f"coacd threshold {threshold!r}: give a number in (0, 1] (e.g. 0.02)")
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise PpgpError(f"coacd seed {seed!r}: give an integer >= 0")
+    check_real(density, "--density", "the density in kg/m^3", 0.0, low_open=True,
+               hint=f"e.g. {DEFAULT_DENSITY:g}")
+    check_real(threshold, "--coacd-threshold", "the coacd threshold", 0.0, 1.0, low_open=True,
+               hint=f"e.g. {DEFAULT_THRESHOLD:g}")
+    check_int(seed, "coacd seed", "the seed", low=0)
     root = cache_root(cache_dir)
     entry = root / "coacd" / _entry_key(part.sha256, threshold, seed)
     if not (entry / "manifest.json").exists():
@@ -329,7 +309,7 @@ def prepare_part_body(part, cache_dir: str | os.PathLike | None = None,
     urdf = entry / f"part_d{_num(density)}.urdf"
     text = urdf_text(pieces, mass, inertia)
     if not urdf.exists() or urdf.read_text(encoding="utf-8") != text:
-        _write_atomic(urdf, text)
+        write_bytes_atomic(urdf, text.encode("utf-8"))
     return PartBody(urdf_path=str(urdf), part_sha256=part.sha256, mass=mass, pieces=pieces)
 
 

@@ -101,6 +101,7 @@ from typing import NamedTuple
 import numpy as np
 
 from planner.errors import PpgpError
+from planner.validate import check_bool, check_int, check_real, is_int, pool_size
 from sim.threads import single_threaded_children
 
 FORMAT = "ppgp.drops/1"
@@ -148,32 +149,25 @@ class DropSettings:
     """PyBullet's enableSAT; off, as in the grasp trials (sim/trial.py). Hull-plane contacts
     do not use it, so it changes nothing here unless the table becomes a polyhedron."""
 
-    def check(self) -> None:
-        """Raise PpgpError for settings that make no sense."""
-        positive = ("timestep", "gravity", "linear_threshold", "angular_threshold", "max_time",
-                    "drift_time", "drift_sample", "drift_angle_deg", "drift_distance")
-        for name in positive:
-            value = getattr(self, name)
-            if not (_is_real(value) and value > 0):
-                raise PpgpError(f"drop setting {name} = {value!r}: give a positive number")
+    def __post_init__(self) -> None:
+        for name in ("timestep", "gravity", "linear_threshold", "angular_threshold", "max_time",
+                     "drift_time", "drift_sample", "drift_angle_deg", "drift_distance"):
+            check_real(getattr(self, name), f"drop setting {name}", "a value", 0.0,
+                       low_open=True)
         for name in ("mu", "plane_mu", "rest_time"):
-            value = getattr(self, name)
-            if not (_is_real(value) and value >= 0):
-                raise PpgpError(f"drop setting {name} = {value!r}: give a number >= 0")
-        if not (_is_real(self.tolerance_deg) and 0 < self.tolerance_deg <= 180):
-            raise PpgpError(f"match tolerance {self.tolerance_deg!r} degrees: give an angle in "
-                            "(0, 180] (e.g. 10)")
+            check_real(getattr(self, name), f"drop setting {name}", "a value", 0.0)
+        check_real(self.tolerance_deg, "--tolerance", "the match tolerance in degrees", 0.0, 180.0,
+                   low_open=True, hint="e.g. 10")
         for name in ("solver_iterations", "noise_draws"):
-            value = getattr(self, name)
-            if not (_is_int(value) and value >= 1):
-                raise PpgpError(f"drop setting {name} = {value!r}: give an integer >= 1")
+            check_int(getattr(self, name), f"drop setting {name}", "a count", low=1)
+        check_bool(self.enable_sat, "drop setting enable_sat")
         for name in ("rest_time", "drift_time"):
             if getattr(self, name) >= self.max_time:
-                raise PpgpError(f"{name} {getattr(self, name)} s must be shorter than "
+                raise PpgpError(f"drop setting {name} {getattr(self, name)} s: give less than "
                                 f"max_time {self.max_time} s")
 
     def record(self) -> dict:
-        return {k: (v if isinstance(v, bool) else int(v) if _is_int(v) else float(v))
+        return {k: (v if isinstance(v, bool) else int(v) if is_int(v) else float(v))
                 for k, v in asdict(self).items()}
 
 
@@ -194,15 +188,6 @@ class DropResult(NamedTuple):
     rest_time: float
     steps: int
     rocking: bool = False
-
-
-def _is_real(value) -> bool:
-    return (isinstance(value, (int, float, np.integer, np.floating))
-            and not isinstance(value, bool) and math.isfinite(value))
-
-
-def _is_int(value) -> bool:
-    return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
 
 
 # ------------------------------------------------------------------------- orientations
@@ -275,31 +260,21 @@ def start_pose(vertices: np.ndarray, quaternion, height: float) -> np.ndarray:
     return np.array([0.0, 0.0, float(height) - float((vertices @ R[2]).min())])
 
 
-def drop_once(body, settings: DropSettings, height: float, quaternion, client: int) -> DropResult:
-    """Drop ``body`` (a :class:`sim.body.PartBody`) once in PyBullet ``client`` (rebuilt first).
+def drop_once(body, settings: DropSettings, height: float, quaternion, world) -> DropResult:
+    """Drop ``body`` (a :class:`sim.body.PartBody`) once in ``world`` (a
+    :class:`sim.world.World`, emptied first).
 
     Deterministic: the same arguments give bitwise the same result in any process.
     """
-    from sim.quiet_pybullet import p
-
-    from sim.body import load_part_body
-
     quaternion = [float(v) for v in quaternion]
     position = start_pose(body_vertices(body.urdf_path), quaternion, height)
-    p.resetSimulation(physicsClientId=client)
-    p.setGravity(0.0, 0.0, -settings.gravity, physicsClientId=client)
-    p.setPhysicsEngineParameter(fixedTimeStep=settings.timestep,
-                                numSolverIterations=settings.solver_iterations, numSubSteps=0,
-                                deterministicOverlappingPairs=1,
-                                enableSAT=int(settings.enable_sat), physicsClientId=client)
-    plane_shape = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=client)
-    plane = p.createMultiBody(0.0, plane_shape, useMaximalCoordinates=True,
-                              physicsClientId=client)
-    p.changeDynamics(plane, -1, lateralFriction=settings.plane_mu, physicsClientId=client)
+    world.reset(settings.timestep, settings.solver_iterations, settings.gravity,
+                enable_sat=settings.enable_sat)
+    world.add_plane(settings.plane_mu)
     T = np.eye(4)
     T[:3, :3] = rotation_matrices(np.asarray(quaternion)[None])[0]
     T[:3, 3] = position
-    part = load_part_body(body, client, T, settings.mu)
+    part = world.load_part(body, T, settings.mu)
 
     dt = settings.timestep
     max_steps = int(math.ceil(settings.max_time / dt))
@@ -313,9 +288,9 @@ def drop_once(body, settings: DropSettings, height: float, quaternion, client: i
     steps = 0
     settled = rocking = False
     while steps < max_steps:
-        p.stepSimulation(physicsClientId=client)
+        world.step()
         steps += 1
-        v, w = p.getBaseVelocity(part, physicsClientId=client)
+        v, w = world.velocity(part)
         if v[0] * v[0] + v[1] * v[1] + v[2] * v[2] < lin2 and \
                 w[0] * w[0] + w[1] * w[1] + w[2] * w[2] < ang2:
             calm += 1
@@ -325,13 +300,13 @@ def drop_once(body, settings: DropSettings, height: float, quaternion, client: i
         else:
             calm = 0
         if steps % every == 0:
-            pos, orn = p.getBasePositionAndOrientation(part, physicsClientId=client)
+            pos, orn = world.position_orientation(part)
             history.append((_table_normal(orn), pos))
             if len(history) == window + 1 and _still(history, cos_drift,
                                                      settings.drift_distance):
                 settled = rocking = True
                 break
-    pos, orn = p.getBasePositionAndOrientation(part, physicsClientId=client)
+    pos, orn = world.position_orientation(part)
     if not settled:
         rest = settings.max_time
     elif rocking:
@@ -359,35 +334,25 @@ def _still(history, cos_drift: float, distance: float) -> bool:
     return True
 
 
-_CLIENT: dict = {}
-
-
-def _worker_client() -> int:
-    """This process's PyBullet DIRECT client, created on first use (and again in a forked
-    child, which must not share its parent's)."""
-    from sim.quiet_pybullet import p
-
-    pid = os.getpid()
-    if _CLIENT.get("pid") != pid or not p.isConnected(_CLIENT["id"]):
-        _CLIENT["id"] = p.connect(p.DIRECT)
-        _CLIENT["pid"] = pid
-    return _CLIENT["id"]
-
-
 def drop_task(body, settings: DropSettings, height: float, seed: int, index: int) -> DropResult:
     """Drop number ``index`` of a run with ``seed``: a module-level pure function of small,
-    picklable arguments (any executor can run it), using this process's own DIRECT client."""
-    return drop_once(body, settings, height, drop_orientation(seed, index), _worker_client())
+    picklable arguments (any executor can run it), in this process's own world."""
+    from sim.world import process_world
+
+    return drop_once(body, settings, height, drop_orientation(seed, index), process_world())
 
 
 def run_drops(body, n: int, seed: int, height: float, settings: DropSettings,
               workers: int = 1, progress: bool = True) -> list[DropResult]:
     """The ``n`` drops of a run, in index order (independent of ``workers``).
 
-    ``workers == 1`` runs them in this process (one DIRECT client, kept for later calls);
-    otherwise a pool of ``workers`` processes started with ``spawn``, each with its own client.
+    ``workers == 1`` runs them in this process (its world, kept for later calls); otherwise a
+    pool of ``workers`` processes (:func:`planner.validate.pool_size`: at most one per CPU)
+    started with ``spawn``, each with its own world.
     """
     from tqdm import tqdm
+
+    workers = pool_size(workers, n)
 
     task = partial(drop_task, body, settings, float(height), int(seed))
     results: list[DropResult] = []
@@ -452,19 +417,12 @@ def noise_floor(predicted: np.ndarray, n: int, seed: int, draws: int = 1000) -> 
 
 def check_arguments(n, seed, height, workers) -> None:
     """Raise PpgpError (one line, what to do) for impossible drop-test arguments."""
-    if not (_is_int(n) and n >= 1):
-        raise PpgpError(f"--n {n!r}: give at least 1 drop (2000 or more to measure the "
-                        "model; the noise floor is large below that)")
-    if not (_is_int(seed) and seed >= 0):
-        raise PpgpError(f"--seed {seed!r}: give an integer >= 0")
-    if not (_is_real(height) and height >= 0):
-        raise PpgpError(f"--height {height!r}: give the drop height in metres, >= 0 "
-                        "(e.g. 0.015)")
-    if height > 10.0:
-        raise PpgpError(f"--height {height!r} m: give the drop height in metres, at most 10 "
-                        "(1-2 cm agree best with the model)")
-    if not (_is_int(workers) and workers >= 1):
-        raise PpgpError(f"--workers {workers!r}: give at least 1 worker process")
+    check_int(n, "--n", "the number of drops", low=1,
+              hint="2000 or more to measure the model; the noise floor is large below that")
+    check_int(seed, "--seed", "the seed", low=0)
+    check_real(height, "--height", "the drop height in metres", 0.0, 10.0,
+               hint="1-2 cm agree best with the model")
+    pool_size(workers, 1)
 
 
 def drop_test(part, body, poses=None, n: int = DEFAULT_N, seed: int = 0,
@@ -487,7 +445,6 @@ def drop_test(part, body, poses=None, n: int = DEFAULT_N, seed: int = 0,
     """
     settings = DropSettings() if settings is None else settings
     check_arguments(n, seed, height, workers)
-    settings.check()
     if body.part_sha256 != part.sha256:
         raise PpgpError(f"the part body {body.urdf_path} was made for another part (hash "
                         f"{body.part_sha256[:12]}, part {part.name} has {part.sha256[:12]})")

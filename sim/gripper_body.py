@@ -45,7 +45,8 @@ from pathlib import Path
 import numpy as np
 from sim.quiet_pybullet import p
 
-from grippers import ParallelJawGripper, box_masses, palm_com, urdf_string, write_urdf
+from grippers import ParallelJawGripper, box_masses, palm_com, urdf_string
+from planner.jsonio import write_bytes_atomic
 from sim.body import load_flags, matrix_to_quaternion, pose_matrix
 
 DEFAULT_PALM_FORCE = 300.0
@@ -83,7 +84,7 @@ def gripper_urdf_path(gripper: ParallelJawGripper, folder: str | Path) -> str:
     if key not in _WRITTEN:
         path = Path(folder) / f"{gripper.name}-{digest}.urdf"
         if not path.exists() or path.read_text(encoding="utf-8") != text:
-            write_urdf(gripper, path)
+            write_bytes_atomic(path, text.encode("utf-8"))
         _WRITTEN[key] = str(path)
     return _WRITTEN[key]
 

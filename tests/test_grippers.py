@@ -25,11 +25,16 @@ from grippers import (
     palm_com,
     place_fcl_objects,
     urdf_string,
-    write_urdf,
 )
 from ppgp.cli.app import main
 
 PUBLISHED_MAX_OPENING = {"franka_hand": 0.08, "robotiq_2f85": 0.085, "abb_yumi": 0.05}
+
+
+def _urdf_file(gripper, path) -> str:
+    """The gripper's URDF text written to ``path`` (grippers returns text; sim writes it)."""
+    path.write_text(urdf_string(gripper), encoding="utf-8")
+    return str(path)
 
 
 def franka_dict() -> dict:
@@ -256,7 +261,7 @@ def bullet():
 @pytest.mark.parametrize("name", list_presets())
 def test_urdf_loads_with_two_prismatic_joints_limits_friction_and_inertia(bullet, tmp_path, name):
     gripper = load_gripper(name)
-    body = p.loadURDF(str(write_urdf(gripper, tmp_path / f"{name}.urdf")),
+    body = p.loadURDF(_urdf_file(gripper, tmp_path / f"{name}.urdf"),
                       flags=p.URDF_USE_INERTIA_FROM_FILE, physicsClientId=bullet)
     assert p.getNumJoints(body, physicsClientId=bullet) == 2
     masses = box_masses(gripper)
@@ -282,7 +287,7 @@ def test_pybullet_link_aabbs_match_the_collision_boxes(bullet, tmp_path, name):
     R = rotation_about([0, 0, 1], math.pi / 2)  # a quarter turn keeps the AABBs tight
     T_world_gripper = pose(R, [0.2, -0.3, 0.5])
     quat = p.getQuaternionFromEuler([0, 0, math.pi / 2])
-    body = p.loadURDF(str(write_urdf(gripper, tmp_path / "g.urdf")), T_world_gripper[:3, 3],
+    body = p.loadURDF(_urdf_file(gripper, tmp_path / "g.urdf"), T_world_gripper[:3, 3],
                       quat, flags=p.URDF_USE_INERTIA_FROM_FILE, physicsClientId=bullet)
     base_position, _ = p.getBasePositionAndOrientation(body, physicsClientId=bullet)
     np.testing.assert_allclose(base_position, T_world_gripper[:3, :3] @ palm_com(gripper)

@@ -49,7 +49,6 @@ def drop_command(part, units, max_faces, n, seed, workers, height, tolerance, de
 
     settings = DropSettings(tolerance_deg=tolerance)
     check_arguments(n, seed, height, workers)  # before the slow steps
-    settings.check()
     loaded = open_part(part, units, max_faces)
 
     from planner.owner.stable_poses import compute_stable_poses
