@@ -530,25 +530,31 @@ def test_real_physics_a_grasp_through_the_part(real_box, tmp_path):
     assert row["outcome"] == "approach_collision_part", row
 
 
-def test_a_physics_failure_while_settling_becomes_sim_error_rows(grasps_file, tmp_path,
-                                                                 monkeypatch):
-    """The runner settles each pose once; if PyBullet fails there, the run goes on and every
-    trial of the pose settles for itself (inside its guard) and records the failure."""
-    def broken_settle(body, T_table_part, settings):
-        raise RuntimeError("physics server crashed")
+def test_a_real_physics_failure_becomes_sim_error_rows_and_the_run_goes_on(real_box, tmp_path):
+    """The real trial code on a part body whose convex pieces are gone from the cache (a
+    cleared or damaged $PPGP_CACHE): PyBullet cannot load the URDF, so the pose cannot be
+    settled and every trial, settling for itself inside its guard, records sim_error with
+    PyBullet's message; the run still writes every row and exits 0."""
+    import shutil
 
-    def trial(body, gripper, pose_id, T_table_part, grasp, settings, seed, settled):
-        assert settled is None  # not the parent's result: there was none
-        return {"outcome": "sim_error", "error": "RuntimeError: physics server crashed",
-                "wall_time": 0.0}
-
-    monkeypatch.setattr("sim.simulate.default_physics", lambda: dataclasses.replace(
-        FAKE, settle_pose=broken_settle, run_trial=trial))
+    spec, grasps, _, cache = real_box
+    assert _real(spec, grasps, tmp_path / "ok.jsonl", cache).exit_code == 0  # builds the cache
+    damaged = tmp_path / "cache"
+    shutil.copytree(cache, damaged)
+    pieces = list(damaged.glob("coacd/*/piece_*.obj"))
+    assert pieces
+    for piece in pieces:
+        piece.unlink()
     out = tmp_path / "t.jsonl"
-    result = _simulate(grasps_file, out, "--max-grasps", "1")
+    result = _real(spec, grasps, out, damaged)
     assert result.exit_code == 0, result.stderr
     rows = read_rows(out)
-    assert rows and all(row["outcome"] == "sim_error" for row in rows)
+    assert len(rows) == len(read_rows(tmp_path / "ok.jsonl")) > 1
+    for row in rows:
+        assert row["outcome"] == "sim_error", row
+        assert row["error"].startswith("error: Cannot load URDF file"), row["error"]
+        assert set(REQUIRED) <= set(row)
+    assert "sim_error" in result.stderr  # the summary counts them
 
 
 @pytest.mark.parametrize("bad", [0.0, 1.5, float("nan"), "0.02"])
