@@ -28,7 +28,8 @@ from planner.owner.part import load_part
 from planner.owner.stable_poses import compute_stable_poses
 from planner.service.gripper_pose import approach_for_pose, gripper_frames
 from sim.body import PartBody, load_part_body, prepare_part_body, read_manifest
-from sim.trial import OUTCOMES, TrialSettings, run_trial, settle_pose
+from sim.trial import TrialSettings, run_trial, settle_pose
+from sim.trial_log import OUTCOMES
 
 FRANKA = load_gripper("franka_hand")
 SETTINGS = TrialSettings()

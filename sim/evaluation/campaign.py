@@ -32,7 +32,6 @@ command-line options override ``[defaults]``.
 
 from __future__ import annotations
 
-import math
 import re
 import tomllib
 from dataclasses import dataclass, fields, replace
@@ -41,6 +40,7 @@ from typing import Any
 
 from planner.errors import PpgpError
 from planner.owner.masking import METHODS
+from planner.validate import check_bool, check_int, check_real
 from sim.body import DEFAULT_DENSITY, DEFAULT_THRESHOLD
 
 UNITS = ("auto", "m", "cm", "mm", "in")
@@ -91,19 +91,15 @@ class Settings:
         if not isinstance(self.gripper, str) or not self.gripper:
             bad("gripper", "give a gripper preset name (see 'ppgp grippers') or a JSON file")
         for key in ("n", "sim_grasps", "executable_sample"):
-            value = getattr(self, key)
-            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
-                bad(key, "give an integer >= 1")
-        for key, low, high in (("tau", 0.0, 1.0), ("min_prob", 0.0, 0.999999)):
-            value = getattr(self, key)
-            if not _real(value) or not low <= value <= high:
-                bad(key, f"give a number in [{low:g}, {high:g}]")
-        if not isinstance(self.shake, bool):
-            bad("shake", "give true or false")
-        if not _real(self.density) or self.density <= 0:
-            bad("density", "give a density in kg/m^3, > 0")
-        if not _real(self.coacd_threshold) or not 0.0 < self.coacd_threshold <= 1.0:
-            bad("coacd_threshold", "give a number in (0, 1], e.g. 0.02")
+            check_int(getattr(self, key), f"campaign [defaults] {key} =", "a count", low=1)
+        check_real(self.tau, "campaign [defaults] tau =", "the robustness threshold", 0.0, 1.0)
+        check_real(self.min_prob, "campaign [defaults] min_prob =", "the stable pose threshold",
+                   0.0, 1.0, high_open=True)
+        check_bool(self.shake, "campaign [defaults] shake =")
+        check_real(self.density, "campaign [defaults] density =", "the density in kg/m^3", 0.0,
+                   low_open=True)
+        check_real(self.coacd_threshold, "campaign [defaults] coacd_threshold =",
+                   "the coacd threshold", 0.0, 1.0, low_open=True, hint="e.g. 0.02")
 
     def to_dict(self) -> dict:
         return {f.name: (list(v) if isinstance(v := getattr(self, f.name), tuple) else v)
@@ -125,11 +121,6 @@ class Campaign:
         if "methods" in given:
             given["methods"] = tuple(given["methods"])
         return replace(self, settings=replace(self.settings, **given)) if given else self
-
-
-def _real(value: Any) -> bool:
-    return (isinstance(value, (int, float)) and not isinstance(value, bool)
-            and math.isfinite(value))
 
 
 def _resolve(base: Path, value: str) -> str:
