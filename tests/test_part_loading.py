@@ -181,7 +181,8 @@ def _write(tmp_path, name, text):
 BAD_INPUTS = {
     "missing": (lambda t: t / "nope.stl", ["not found"]),
     "suffix": (lambda t: _write(t, "part.txt", "hello"), ["unsupported"]),
-    "unreadable": (lambda t: _write(t, "junk.ply", "ply\nthis is not a ply file\n"), ["cannot read"]),
+    "unreadable": (lambda t: _write(t, "junk.ply", "ply\nthis is not a ply file\n"),
+                   ["not a readable PLY mesh"]),
     "empty": (lambda t: _write(t, "empty.obj", "v 0 0 0\nv 1 0 0\n"), ["no triangles"]),
     "nan": (lambda t: _write(t, "nan.obj", "v 0 0 0\nv nan 0 0\nv 0 1 0\nv 0 0 1\n"
                              "f 1 2 3\nf 1 3 4\nf 1 4 2\nf 2 4 3\n"), ["nan"]),
@@ -205,6 +206,57 @@ def test_bad_inputs_give_one_line_and_exit_2(tmp_path, case):
     assert not (tmp_path / "poses.json").exists()
     with pytest.raises(PpgpError):
         load_part(path, units="m" if units else "auto")
+
+
+def _ring_file(tmp_path, suffix: str) -> bytes:
+    """The bytes of a closed ring exported as ``suffix`` by trimesh."""
+    mesh = trimesh.creation.annulus(r_min=0.01, r_max=0.03, height=0.02, sections=48)
+    if suffix == "ascii.stl":
+        return mesh.export(file_type="stl_ascii").encode()
+    return mesh.export(file_type=suffix)
+
+
+BROKEN_FILES = {  # name -> (file name, bytes from tmp_path)
+    "real_stl_cut_short": ("angle_block.stl",
+                           lambda t: shared_path("tm_angle_block").read_bytes()[:5000]),
+    "stl_cut_mid_triangle": ("ring.stl", lambda t: _ring_file(t, "stl")[:-7]),
+    "stl_header_only": ("ring.stl", lambda t: _ring_file(t, "stl")[:60]),
+    "ascii_stl_cut_short": ("ring.stl", lambda t: _ring_file(t, "ascii.stl")[:3000]),
+    "ply_cut_short": ("ring.ply", lambda t: _ring_file(t, "ply")[:2000]),
+    "glb_cut_short": ("ring.glb", lambda t: _ring_file(t, "glb")[:2000]),
+    **{f"random_{suffix}": (f"random.{suffix}",
+                            lambda t: np.random.default_rng(0).bytes(3000))
+       for suffix in ("stl", "obj", "ply", "off", "glb")},
+}
+
+
+@pytest.mark.parametrize("case", sorted(BROKEN_FILES))
+def test_a_broken_file_is_not_a_readable_mesh_of_its_format(tmp_path, case):
+    name, make = BROKEN_FILES[case]
+    path = tmp_path / name
+    path.write_bytes(make(tmp_path))
+    kind = path.suffix[1:].upper()
+    result = run_cli("poses", path, "--units", "m", "-o", tmp_path / "poses.json")
+    assert_user_error(result, f"{name} is not a readable {kind} mesh", "export the part again")
+    assert "charset" not in result.stderr
+    assert not (tmp_path / "poses.json").exists()
+
+
+def test_the_whole_files_of_the_broken_cases_load(tmp_path):
+    """The cut-short cases above fail for being cut short, not for their format."""
+    for suffix in ("stl", "ascii.stl", "ply", "glb"):
+        path = tmp_path / f"ring_{suffix.replace('.', '_')}.{suffix.rsplit('.', 1)[-1]}"
+        path.write_bytes(_ring_file(tmp_path, suffix))
+        assert load_part(path, units="m").watertight
+
+
+def test_a_latin1_comment_in_an_obj_file_is_read(tmp_path):
+    mesh = trimesh.creation.annulus(r_min=0.01, r_max=0.03, height=0.02, sections=48)
+    text = mesh.export(file_type="obj").encode()
+    (tmp_path / "utf8.obj").write_bytes(text)
+    (tmp_path / "latin1.obj").write_bytes("# Größe in mm, 90°\n".encode("latin-1") + text)
+    latin1 = load_part(tmp_path / "latin1.obj", units="m")
+    assert latin1.sha256 == load_part(tmp_path / "utf8.obj", units="m").sha256
 
 
 def test_face_limit_is_enforced(tmp_path):

@@ -9,13 +9,16 @@ origin at the centre of mass, axes along the principal axes.
 ``T_file_part`` is the rigid 4x4 transform, in metres, from the part frame to the file's frame:
 file coordinates = (T_file_part @ [x, 1])[:3] / scale_to_m.
 
-Everything a user can get wrong (missing file, unreadable or empty mesh, NaN/inf, zero area or
-volume, a size outside 5 mm - 1 m after units, too many faces) raises PpgpError with one line.
+Everything a user can get wrong (missing file, a file that is not a readable mesh of its format
+(truncated, random bytes: checked from its layout before trimesh parses it), empty mesh,
+NaN/inf, zero area or volume, a size outside 5 mm - 1 m after units, too many faces) raises
+PpgpError with one line.
 """
 
 from __future__ import annotations
 
 import hashlib
+import io
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -28,6 +31,10 @@ from planner.owner.units import SCALE_TO_M, guess_units, scale_for
 
 BUILTIN_PREFIX = "builtin:"
 SUFFIXES = (".stl", ".obj", ".ply", ".off", ".glb")
+TEXT_SUFFIXES = (".obj", ".off")
+MAGIC = {".ply": b"ply", ".glb": b"glTF"}  # the bytes each binary-capable format starts with
+STL_HEADER_BYTES = 84  # a binary STL: 80-byte header, uint32 triangle count, then triangles
+STL_TRIANGLE_BYTES = 50  # normal, three corners (12 float32) and a uint16 attribute
 DEFAULT_MAX_FACES = 500_000
 MIN_SIZE_M = 0.005
 MAX_SIZE_M = 1.0
@@ -88,6 +95,44 @@ class Part:
         return (points - self.T_file_part[:3, 3]) @ self.T_file_part[:3, :3]
 
 
+def _layout_problem(data: bytes, suffix: str) -> str | None:
+    """Why ``data`` cannot be a file of the format of ``suffix``, judged from its layout, or None.
+
+    A binary STL is exactly 84 + 50 T bytes for the T triangles its header declares, an ASCII
+    STL is text from ``solid`` to ``endsolid``; OBJ and OFF are text (no NUL byte); a PLY starts
+    with ``ply`` and a GLB with ``glTF``. This catches truncated and random files before
+    trimesh, which would take them for text in an unknown encoding.
+    """
+    text = b"\0" not in data
+    if suffix == ".stl":
+        if len(data) >= STL_HEADER_BYTES:
+            count = int.from_bytes(data[80:STL_HEADER_BYTES], "little")
+            expected = STL_HEADER_BYTES + STL_TRIANGLE_BYTES * count
+            if len(data) == expected:
+                return None
+        if text and data.lstrip()[:5].lower() == b"solid":
+            if b"endsolid" in data.lower():
+                return None
+            return "an ASCII STL that stops before its 'endsolid' line"
+        if len(data) < STL_HEADER_BYTES:
+            return (f"{len(data)} bytes, shorter than the {STL_HEADER_BYTES}-byte header of a "
+                    "binary STL, and not ASCII STL text")
+        return (f"not ASCII STL text, and as a binary STL its header declares {count} "
+                f"triangles, which take {expected} bytes, but the file has {len(data)}")
+    if suffix in TEXT_SUFFIXES:
+        return None if text else "binary data where the format is text"
+    magic = MAGIC[suffix]
+    return None if data.startswith(magic) else f"it does not start with {magic.decode()!r}"
+
+
+def _unreadable(path: Path, why: str) -> PpgpError:
+    kind = path.suffix[1:].upper()
+    return PpgpError(
+        f"{path} is not a readable {kind} mesh ({why}): check that the file is complete (not "
+        f"cut short by a copy or download) and really {kind}, or export the part again"
+    )
+
+
 def _read_file(path: Path, max_faces: int) -> trimesh.Trimesh:
     """Read a mesh file as one triangle mesh (all bodies of a scene concatenated)."""
     if not path.exists():
@@ -97,16 +142,30 @@ def _read_file(path: Path, max_faces: int) -> trimesh.Trimesh:
         )
     if path.is_dir():
         raise PpgpError(f"{path} is a folder, not a mesh file")
-    if path.suffix.lower() not in SUFFIXES:
+    suffix = path.suffix.lower()
+    if suffix not in SUFFIXES:
         raise PpgpError(
             f"unsupported mesh format {path.suffix or '(no suffix)'!r} for {path}: "
             f"use one of {', '.join(SUFFIXES)}"
         )
     try:
-        loaded = trimesh.load(str(path), force="mesh", process=False)
+        data = path.read_bytes()
+    except OSError as err:
+        raise PpgpError(f"cannot read {path}: {err.strerror or err}") from None
+    problem = _layout_problem(data, suffix)
+    if problem is not None:
+        raise _unreadable(path, problem)
+    source: str | io.BytesIO = str(path)
+    if b"\0" not in data and suffix in (*TEXT_SUFFIXES, ".stl"):
+        try:
+            data.decode("utf-8")
+        except UnicodeDecodeError:  # e.g. Latin-1 comments: trimesh would guess the encoding
+            source = io.BytesIO(data.decode("latin-1").encode("utf-8"))
+    try:
+        loaded = trimesh.load(source, file_type=suffix[1:], force="mesh", process=False)
     except Exception as err:  # trimesh raises many kinds for a corrupt file
         reason = " ".join(str(err).split()) or type(err).__name__
-        raise PpgpError(f"cannot read {path} as a mesh: {reason}") from None
+        raise _unreadable(path, f"trimesh: {reason[:120]}") from None
     if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
         raise PpgpError(f"{path} holds no triangles: give a mesh with faces")
     if len(loaded.faces) > max_faces:
