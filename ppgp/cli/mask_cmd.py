@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import click
-import trimesh
 
 from planner.jsonio import write_bytes_atomic
 from planner.owner.labels import read_labels
 from planner.owner.masking import METHODS, mask_part
+from planner.owner.mesh_export import check_export_path, masked_mesh_bytes
 from planner.owner.stable_poses import compute_stable_poses
 from planner.owner.upload import build_package
 from planner.package import write_package
@@ -34,6 +34,8 @@ from ppgp.cli.poses_cmd import min_prob_option
               help="Also write the masked mesh (stl/obj/ply/off/glb) in the input file's frame "
                    "and units, so it overlays the original in any viewer.")
 def mask_command(part, units, max_faces, labels_path, method, min_prob, output, export_mesh):
+    if export_mesh:
+        check_export_path(export_mesh)  # before the slow steps and before any file is written
     loaded = open_part(part, units, max_faces)
     labels = read_labels(labels_path, loaded)
     masked = mask_part(loaded, labels.private, method)
@@ -41,11 +43,10 @@ def mask_command(part, units, max_faces, labels_path, method, min_prob, output, 
         say(f"{loaded.name}: {note}")
     poses = compute_stable_poses(loaded.mesh, center_mass=[0.0, 0.0, 0.0])
     package = build_package(loaded, masked, poses, min_prob=min_prob)
+    exported = masked_mesh_bytes(loaded, masked, export_mesh) if export_mesh else None
     write_package(output, package)
-    if export_mesh:
-        mesh = trimesh.Trimesh(loaded.to_file_frame(masked.vertices), masked.faces, process=False)
-        suffix = export_mesh.rsplit(".", 1)[-1].lower()
-        write_bytes_atomic(export_mesh, trimesh.exchange.export.export_mesh(mesh, None, file_type=suffix))
+    if exported is not None:
+        write_bytes_atomic(export_mesh, exported)
     public = int((masked.roles == ROLE_PUBLIC).sum())
     say(f"{method}: {len(masked.faces)} faces ({public} public, {len(masked.faces) - public} "
         f"mask), {masked.components} private components, "
