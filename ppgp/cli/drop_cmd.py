@@ -6,6 +6,7 @@ import time
 
 import click
 
+from planner.errors import PpgpError
 from planner.jsonio import write_json_atomic
 from ppgp.cli.app import say
 from ppgp.cli.options import (
@@ -19,6 +20,22 @@ from ppgp.cli.options import (
 TOP_POSES = 8
 """How many poses the summary lists (most probable first)."""
 
+MAX_DROPS = 100_000
+"""The largest ``--n``. The noise floor falls like 1/sqrt(N): at 100000 drops it is 1/7 of its
+value at 2000 (0.019 on gello_franka_l6, against a measured distance of 0.24), so more drops
+measure nothing new, and at 60-120 ms a drop on one core 100000 already take 2-3 hours."""
+
+PILOT_DROPS = 3
+"""Drops timed (after one that starts the physics client) for the run-time estimate."""
+
+
+def _duration(seconds: float) -> str:
+    """``seconds`` for a person: s, min, h or days, two significant digits."""
+    for unit, size in (("days", 86400.0), ("h", 3600.0), ("min", 60.0)):
+        if seconds >= 2 * size:
+            return f"{seconds / size:.2g} {unit}"
+    return f"{seconds:.2g} s"
+
 
 @click.command("drop", help=(
     "Drop the TRUE part N times from random orientations and compare where it comes to rest "
@@ -26,7 +43,10 @@ TOP_POSES = 8
     f"fraction, per-pose table).\n\n{PART_HELP}"))
 @part_options
 @click.option("--n", "n", type=int, default=2000, show_default=True,
-              help="Drops (N = 200 cannot measure the model: its noise floor is too large).")
+              help=f"Drops, at most {MAX_DROPS} (N = 200 cannot measure the model: its noise "
+                   f"floor is too large; beyond {MAX_DROPS} the floor is far below what the "
+                   "model misses by and the run takes hours). The run time is estimated "
+                   "from the first drops and printed before the run.")
 @click.option("--seed", type=int, default=0, show_default=True,
               help="Seed of the drop orientations; same inputs and seed, same bytes.")
 @click.option("--workers", type=int, default=1, show_default=True,
@@ -44,9 +64,13 @@ TOP_POSES = 8
               help="Where to write drops.json (format ppgp.drops/1, see README).")
 def drop_command(part, units, max_faces, n, seed, workers, height, tolerance, density,
                  cache_dir, coacd_threshold, output):
-    from sim.drop import DropSettings, check_arguments, drop_test, run_drops
+    from sim.drop import DropSettings, check_arguments, drop_task, drop_test, run_drops
 
     settings = DropSettings(tolerance_deg=tolerance)
+    if n > MAX_DROPS:
+        raise PpgpError(f"--n {n}: give at most {MAX_DROPS} drops ({MAX_DROPS} take 2-3 hours on "
+                        "one core, and their noise floor is already 1/7 of the one at 2000, so "
+                        "more measure nothing new); 2000 is the default")
     check_arguments(n, seed, height, workers)  # before the slow steps
     settings.check()
     loaded = open_part(part, units, max_faces)
@@ -61,6 +85,14 @@ def drop_command(part, units, max_faces, n, seed, workers, height, tolerance, de
     plural = "s" if body.pieces != 1 else ""
     say(f"{loaded.name}: {body.pieces} convex piece{plural}, {body.mass * 1000:.1f} g "
         f"({time.perf_counter() - start:.1f} s)")
+    if n > PILOT_DROPS + 1:
+        drop_task(body, settings, height, seed, 0)  # starts this process's physics client
+        start = time.perf_counter()
+        for index in range(1, PILOT_DROPS + 1):  # pure functions of (seed, index): no effect
+            drop_task(body, settings, height, seed, index)
+        each = (time.perf_counter() - start) / PILOT_DROPS
+        say(f"{n} drops: about {_duration(each * n / workers)} ({each * 1000:.0f} ms per drop "
+            f"in a pilot of {PILOT_DROPS}, {workers} worker{'s' if workers > 1 else ''})")
     start = time.perf_counter()
     results = run_drops(body, n, seed, height, settings, workers)
     seconds = time.perf_counter() - start
