@@ -23,6 +23,7 @@ from benchmarks.bench_masking import first_third
 from planner.errors import PpgpError
 from planner.owner.builtin import BUILTIN_NAMES, build_part
 from planner.owner.masking import METHODS, MaskedPart, mask_part
+from planner.owner.mesh_export import masked_mesh_bytes
 from planner.owner.part import load_part
 from planner.owner.replacements import MARGIN, replacement
 from planner.owner.zipper import MERGE_DISTANCE
@@ -198,6 +199,23 @@ def test_replacements_are_watertight_and_contain_the_private_zone(case, method):
     samples, _ = trimesh.sample.sample_surface(private_surface, 2000, seed=1)
     doubtful = samples[~mesh.contains(samples)]  # trimesh's ray test can miscount at an edge
     assert len(doubtful) < 10 and (_winding(mesh, doubtful) > 0.5).all()
+
+
+@pytest.mark.parametrize("method", REPLACING)
+@pytest.mark.parametrize("case", CASES)
+def test_the_exported_mask_stays_closed_after_a_position_weld(tmp_path, case, method):
+    """What another tool sees: the mask written as STL (float32 corners, no shared vertices) in
+    the file's frame and units, read back by trimesh with its default vertex weld."""
+    part, _ = _case(case)
+    masked = _masked(case, method)
+    path = tmp_path / "masked.stl"
+    path.write_bytes(masked_mesh_bytes(part, masked, path))
+    reloaded = trimesh.load(path)  # process=True: vertices merged by position
+    assert reloaded.is_watertight and reloaded.is_winding_consistent and reloaded.is_volume
+    volumes = np.array([body.volume for body in reloaded.split(only_watertight=False)])
+    assert 1 <= np.count_nonzero(volumes > 0) <= part.bodies  # shells; voids a hull encloses < 0
+    assert np.abs(volumes).min() * part.scale_to_m**3 > 1e-12  # no zero-volume flap
+    assert reloaded.volume * part.scale_to_m**3 >= part.volume * (1 - 1e-5)
 
 
 @pytest.mark.parametrize("case", CASES)

@@ -10,7 +10,8 @@ stands in for private geometry. Three methods:
   with the part frame; ``hull``: by its convex hull. Both are grown by
   :data:`planner.owner.replacements.MARGIN` and zippered to the public surface by a union with
   the true solid (:mod:`planner.owner.zipper`), so the masked part is watertight whenever the
-  input is. Public surface inside a replacement is swallowed (reported in the notes).
+  input is, also for a loader that merges vertices by position (the union's output is welded
+  at 0.1 micrometre). Public surface inside a replacement is swallowed (reported in the notes).
 
 manifold3d only takes closed meshes, so a part it refuses (an open input: 4 of the 30 shared
 parts) goes down the fallback chain of :mod:`planner.owner.zipper`, and the notes say so and

@@ -23,6 +23,12 @@ NotManifold and an empty result, no exception), so :func:`zipper` tries, in orde
    part is refused only for the reasons any part is (:mod:`planner.owner.masking`).
 
 Each fallback used is reported in the notes.
+
+The union's output is then welded (:func:`weld`): manifold3d leaves distinct vertices 1e-13
+to 1e-8 m apart and slivers of 1e-17 m^2 where surfaces cross almost at a vertex, closed by
+index but open to any loader that merges vertices by position. Vertices closer than
+``WELD_DISTANCE`` (MARGIN / 100) become one, the faces that collapse go, and every face keeps
+its role.
 """
 
 from __future__ import annotations
@@ -35,10 +41,11 @@ from scipy.spatial import cKDTree
 
 from planner.owner.mass import cap_boundary
 from planner.owner.provenance import tracked_mesh, tracked_solid
-from planner.owner.replacements import replacement
+from planner.owner.replacements import MARGIN, replacement
 from planner.roles import ROLE_MASK, ROLE_PUBLIC
 
 MERGE_DISTANCE = 1e-5  # metres: open seams whose boundary vertices are this close get merged
+WELD_DISTANCE = MARGIN / 100  # metres (0.1 micrometre): union output vertices this close weld
 Shell = tuple[np.ndarray, np.ndarray]  # (m, 3) float vertices, (k, 3) int faces of a solid
 
 
@@ -105,6 +112,18 @@ def merge_seams(vertices: np.ndarray, faces: np.ndarray, public_vertex: np.ndarr
     count = len(vertices)
     rank = np.empty(count, dtype=np.int64)
     rank[np.lexsort((np.arange(count), ~public_vertex))] = np.arange(count)
+    return _merge_onto_keepers(pairs, rank)
+
+
+def _merge_onto_keepers(pairs: np.ndarray, rank: np.ndarray) -> np.ndarray:
+    """One non-transitive round of merging close vertex ``pairs`` (P, 2) int.
+
+    rank : (V,) int, lower is better. A vertex with no better-ranked partner is a keeper;
+    every other vertex moves onto its best-ranked keeper partner, if it has one, so no vertex
+    moves farther than the pair distance and keepers stay where they are.
+    Returns (V,) int64, the vertex each vertex becomes (itself if unmerged).
+    """
+    count = len(rank)
     better = np.where(rank[pairs[:, 0]] < rank[pairs[:, 1]], pairs[:, 0], pairs[:, 1])
     worse = pairs[:, 0] + pairs[:, 1] - better
     moved = np.zeros(count, dtype=bool)
@@ -115,6 +134,82 @@ def merge_seams(vertices: np.ndarray, faces: np.ndarray, public_vertex: np.ndarr
     keeper = np.arange(count)
     keeper[worse[first]] = better[first]
     return keeper
+
+
+def weld(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Weld vertices closer than WELD_DISTANCE and drop the faces that collapse.
+
+    vertices : (V, 3) float, metres; faces : (F, 3) int, a closed mesh (the union's output).
+    manifold3d keeps distinct vertices 1e-13 to 1e-8 m apart where surfaces cross almost at a
+    vertex; a loader that welds by position (trimesh, most CAD tools) merges them, and faces
+    between them become edges or flaps, so the mesh it sees is open. Welding here first (by
+    rounds of :func:`_merge_onto_keepers`, lower index kept, until no two vertices are that
+    close, so each vertex moves at most once and less than WELD_DISTANCE) drops the faces with
+    a repeated corner and the flaps this leaves (two faces on the same three corners, wound
+    opposite ways: a body of zero volume). A weld that would join two sheets (the edges at the
+    welded vertex then have four faces) is undone and those vertices stay apart; if no weld
+    closes, the input is returned as it is. Every vertex kept is a vertex of the input, and the
+    result is closed whenever the input is.
+    Returns welded (V', 3) vertices, (F', 3) int64 faces, and (F,) bool ``kept`` over ``faces``.
+    """
+    pairs = cKDTree(vertices).query_pairs(WELD_DISTANCE, output_type="ndarray")
+    frozen = np.zeros(len(vertices), dtype=bool)
+    while len(pairs):
+        pairs = pairs[~frozen[pairs].any(axis=1)]
+        keeper = _weld_keepers(pairs, len(vertices))
+        corners = keeper[faces]
+        kept = _surviving(corners)
+        if closed(corners[kept]):
+            used, local = np.unique(corners[kept], return_inverse=True)
+            return vertices[used], local.reshape(-1, 3).astype(np.int64), kept
+        bad = np.zeros(len(vertices), dtype=bool)
+        bad[_open_edges(corners[kept])] = True
+        joined = bad[keeper] & (np.bincount(keeper, minlength=len(vertices))[keeper] > 1)
+        if not np.any(joined & ~frozen):
+            break
+        frozen |= joined
+    return vertices, np.asarray(faces, dtype=np.int64), np.ones(len(faces), dtype=bool)
+
+
+def _weld_keepers(pairs: np.ndarray, count: int) -> np.ndarray:
+    """(count,) int64 the vertex each vertex welds onto: rounds of :func:`_merge_onto_keepers`
+    over the close ``pairs`` (P, 2) whose ends are both unmoved, until none is left."""
+    rank = np.arange(count)
+    keeper = np.arange(count)
+    while len(pairs):
+        keeper = _merge_onto_keepers(pairs, rank)[keeper]
+        pairs = pairs[(keeper[pairs] == pairs).all(axis=1)]
+    return keeper
+
+
+def _surviving(corners: np.ndarray) -> np.ndarray:
+    """(F,) bool over welded face ``corners`` (F, 3) int: not collapsed (three distinct
+    corners) and not half of a flap (the same corners as one other face, wound the other way)."""
+    kept = ((corners[:, 0] != corners[:, 1]) & (corners[:, 1] != corners[:, 2])
+            & (corners[:, 2] != corners[:, 0]))
+    ordered = np.sort(corners, axis=1)
+    _, group, size = np.unique(ordered, axis=0, return_inverse=True, return_counts=True)
+    group = group.reshape(-1)
+    pair = kept & (size[group] == 2)
+    windings = np.bincount(group[pair], weights=np.where(_even_rotation(corners, ordered)[pair],
+                                                          1, -1), minlength=len(size))
+    return kept & ~(pair & (windings[group] == 0))
+
+
+def _open_edges(faces: np.ndarray) -> np.ndarray:
+    """(k,) int vertices of the undirected edges of (F, 3) ``faces`` not on exactly two faces."""
+    edges, base = _edges(faces)
+    keys = edges.min(axis=1) * base + edges.max(axis=1)
+    unique, counts = np.unique(keys, return_counts=True)
+    bad = unique[counts != 2]
+    return np.unique(np.concatenate([bad // base, bad % base]))
+
+
+def _even_rotation(corners: np.ndarray, ordered: np.ndarray) -> np.ndarray:
+    """(F,) bool: whether each row of ``corners`` (F, 3) is a rotation of ``ordered`` (sorted)."""
+    start = np.argmax(corners == ordered[:, :1], axis=1)
+    following = corners[np.arange(len(corners)), (start + 1) % 3]
+    return following == ordered[:, 1]
 
 
 def _solid(vertices: np.ndarray, faces: np.ndarray, face_source: np.ndarray,
@@ -138,12 +233,13 @@ def _union(solid: tuple[manifold3d.Manifold, int], shells: list[Shell],
     if union.status() != manifold3d.Error.NoError:
         raise RuntimeError(f"manifold3d union failed ({union.status()}): a bug in masking")
     out = tracked_mesh(union)
-    public = out.run_id == solid[1]
+    vertices, faces, kept = weld(out.vertices, out.faces)
+    public = out.run_id[kept] == solid[1]
     return MaskedMesh(
-        vertices=out.vertices,
-        faces=out.faces,
+        vertices=vertices,
+        faces=faces,
         roles=np.where(public, ROLE_PUBLIC, ROLE_MASK).astype(np.uint8),
-        public_source=np.where(public, out.face_id, -1),
+        public_source=np.where(public, out.face_id[kept], -1),
         notes=() if note is None else (note,),
     )
 
