@@ -158,13 +158,14 @@ def weld(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarra
         pairs = pairs[~frozen[pairs].any(axis=1)]
         keeper = _weld_keepers(pairs, len(vertices))
         corners = keeper[faces]
-        kept = _surviving(corners)
+        joined = np.bincount(keeper, minlength=len(vertices))[keeper] > 1
+        kept = _surviving(corners, joined)
         if closed(corners[kept]):
             used, local = np.unique(corners[kept], return_inverse=True)
             return vertices[used], local.reshape(-1, 3).astype(np.int64), kept
         bad = np.zeros(len(vertices), dtype=bool)
         bad[_open_edges(corners[kept])] = True
-        joined = bad[keeper] & (np.bincount(keeper, minlength=len(vertices))[keeper] > 1)
+        joined &= bad[keeper]
         if not np.any(joined & ~frozen):
             break
         frozen |= joined
@@ -182,18 +183,24 @@ def _weld_keepers(pairs: np.ndarray, count: int) -> np.ndarray:
     return keeper
 
 
-def _surviving(corners: np.ndarray) -> np.ndarray:
+def _surviving(corners: np.ndarray, welded: np.ndarray) -> np.ndarray:
     """(F,) bool over welded face ``corners`` (F, 3) int: not collapsed (three distinct
-    corners) and not half of a flap (the same corners as one other face, wound the other way)."""
+    corners) and not half of a flap (the same corners as one other face, wound the other way).
+
+    welded : (V,) bool, the vertices in a weld of two or more; only a face at one of them can
+    have become a flap.
+    """
     kept = ((corners[:, 0] != corners[:, 1]) & (corners[:, 1] != corners[:, 2])
             & (corners[:, 2] != corners[:, 0]))
-    ordered = np.sort(corners, axis=1)
+    near = np.flatnonzero(kept & welded[corners].any(axis=1))
+    ordered = np.sort(corners[near], axis=1)
     _, group, size = np.unique(ordered, axis=0, return_inverse=True, return_counts=True)
     group = group.reshape(-1)
-    pair = kept & (size[group] == 2)
-    windings = np.bincount(group[pair], weights=np.where(_even_rotation(corners, ordered)[pair],
-                                                          1, -1), minlength=len(size))
-    return kept & ~(pair & (windings[group] == 0))
+    pair = size[group] == 2
+    turn = np.where(_even_rotation(corners[near], ordered), 1, -1)
+    windings = np.bincount(group[pair], weights=turn[pair], minlength=len(size))
+    kept[near[pair & (windings[group] == 0)]] = False
+    return kept
 
 
 def _open_edges(faces: np.ndarray) -> np.ndarray:
