@@ -5,7 +5,8 @@ part, faces, gamma, method, grasps on the most probable stable pose, plan second
     OMP_NUM_THREADS=1 python campaigns/check_labels.py campaigns/shared12.toml [--n 200]
 
 Runs the commands one after another (one core). Exits 1 when bbox or hull leaves no grasp on the
-most probable pose of some part. Paths in the campaign file are relative to its folder.
+most probable pose of some part. Paths in the campaign file are relative to its folder; a part
+with ``features`` (a built-in part) gets its labels from `ppgp label --feature` first.
 """
 from __future__ import annotations
 
@@ -24,6 +25,19 @@ REQUIRED = ("bbox", "hull")  # methods that must leave grasps on the most probab
 def run(args: list[str]) -> None:
     subprocess.run(["ppgp", *args], check=True, stdout=subprocess.DEVNULL,
                    stderr=subprocess.DEVNULL)
+
+
+def label_files(entry: dict, folder: Path, tmp: Path) -> list[Path]:
+    """The entry's label files: as listed, or made from its features into ``tmp``."""
+    if "labels" in entry:
+        return [folder / label for label in entry["labels"]]
+    files = []
+    for k, names in enumerate(entry["features"], start=1):
+        path = tmp / f"{entry['name']}.features-{k}.labels.json"
+        run(["label", entry["file"], *(w for name in names for w in ("--feature", name)),
+             "-o", str(path)])
+        files.append(path)
+    return files
 
 
 def check_package(part_file: Path | str, units: str, labels: Path, method: str, n: int,
@@ -56,8 +70,7 @@ def main() -> int:
             methods = entry.get("methods", defaults.get("methods", ["delete", "bbox", "hull"]))
             gripper = entry.get("gripper", defaults.get("gripper", "franka_hand"))
             part_file = entry["file"] if entry["file"].startswith("builtin:") else folder / entry["file"]
-            for label in entry["labels"]:
-                labels = folder / label
+            for labels in label_files(entry, folder, Path(tmp)):
                 doc = json.loads(labels.read_text())
                 for method in methods:
                     count, prob, seconds = check_package(part_file, entry.get("units", "auto"),

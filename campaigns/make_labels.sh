@@ -1,7 +1,13 @@
 #!/usr/bin/env bash
-# Regenerate every label file of campaigns/labels/ from the shared parts (../shared/parts) and
-# the built-in parts, with the exact `ppgp label` commands. Run from anywhere; paths are taken
-# relative to the repo root. Selectors are in each file's own frame and units (see MANIFEST.tsv).
+# Regenerate every label file of campaigns/labels/ from the shared parts (../shared/parts), with
+# the exact `ppgp label` commands. Run from anywhere; paths are taken relative to the repo root.
+# Selectors are in each file's own frame and units (see MANIFEST.tsv). Built-in parts have no
+# label file: a campaign selects their named features (`features = [...]`, see
+# sim/evaluation/campaign.py), since their triangulation changes with the manifold3d version.
+#
+# The files are byte-identical on every machine with the versions of constraints.txt: faces are
+# chosen in the file's frame, and gamma is summed exactly from file-frame face areas (the
+# part-frame vertices differ in the last bits between OpenBLAS kernels, i.e. between CPUs).
 #
 #   bash campaigns/make_labels.sh            write campaigns/labels/*.labels.json
 #   bash campaigns/make_labels.sh --check    regenerate into a temporary folder and compare the
@@ -87,11 +93,6 @@ nested $PARTS/odri_stand_attachment.stl odri_stand_attachment \
     "--box -10 -20.1 0.01 10 -8.5 22.6" \
     "--box -20.1 -20.1 -17.1 20.1 20.1 -12.01" \
     "--box -20.1 -20.1 -12.01 20.1 20.1 -11.99"
-
-# ---- ci: built-in parts, their named features ----------------------------------------------
-# flange: the bolt circle, then bolt circle + centre bore (nested); valve_body: the flow port
-nested builtin:flange builtin_flange "--feature bolt_circle" "--feature centre_bore"
-label builtin:valve_body builtin_valve_body --feature flow_port
 
 if [[ "$out" != campaigns/labels ]]; then
     status=0

@@ -1,24 +1,60 @@
-"""Shared test fixtures: where the real part meshes are, and their manifest."""
+"""Shared test fixtures: where the real part meshes are, and their manifest.
+
+The real parts (``../shared/parts`` beside the checkout, or the folder ``PPGP_SHARED_PARTS``
+names) are a corpus outside the repository. Tests that read them carry the ``shared_parts``
+marker (``@pytest.mark.shared_parts``, or :func:`shared_param` for one parameter); without the
+corpus they skip with one line naming the missing folder, and every other test runs.
+``PPGP_REQUIRE_SHARED_PARTS=1`` (set by ``.ci/run``) makes a missing corpus an error instead,
+so CI cannot pass by skipping them.
+"""
 
 from __future__ import annotations
 
 import csv
+import os
 from pathlib import Path
 
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
-SHARED_PARTS = REPO.parent / "shared" / "parts"
+SHARED_PARTS = Path(os.environ.get("PPGP_SHARED_PARTS") or REPO.parent / "shared" / "parts")
+REQUIRE_ENV = "PPGP_REQUIRE_SHARED_PARTS"
+MARKER = "shared_parts"
 
 
 def read_manifest() -> list[dict[str, str]]:
-    """Rows of ../shared/parts/MANIFEST.tsv (one dict per part, keys from the header)."""
-    with open(SHARED_PARTS / "MANIFEST.tsv", newline="") as fh:
-        return list(csv.DictReader(fh, delimiter="\t"))
+    """Rows of MANIFEST.tsv in the shared parts folder (one dict per part, keys from the
+    header); no rows when the folder or its manifest is missing."""
+    try:
+        with open(SHARED_PARTS / "MANIFEST.tsv", newline="") as fh:
+            return list(csv.DictReader(fh, delimiter="\t"))
+    except FileNotFoundError:
+        return []
 
 
 MANIFEST = read_manifest()
 SHARED_NAMES = [row["name"] for row in MANIFEST]
+
+
+def _missing_corpus() -> str | None:
+    """Why the shared parts cannot be used (one line naming the folder), or None."""
+    if not MANIFEST:
+        return (f"the shared parts folder {SHARED_PARTS} is missing or has no MANIFEST.tsv: put the "
+                "real parts there or set PPGP_SHARED_PARTS to their folder")
+    absent = [row["file"] for row in MANIFEST if not (SHARED_PARTS / row["file"]).is_file()]
+    if absent:
+        return (f"the shared parts folder {SHARED_PARTS} lacks {len(absent)} of the files its "
+                f"MANIFEST.tsv lists (first: {absent[0]})")
+    return None
+
+
+MISSING = _missing_corpus()
+
+
+def shared_param(*values, **kwargs):
+    """``pytest.param(*values, **kwargs)`` marked ``shared_parts``: one parametrization case
+    that reads the real parts."""
+    return pytest.param(*values, marks=getattr(pytest.mark, MARKER), **kwargs)
 
 
 def shared_row(name: str) -> dict[str, str]:
@@ -27,13 +63,32 @@ def shared_row(name: str) -> dict[str, str]:
 
 
 def shared_path(name: str) -> Path:
-    """Path of one shared part's mesh file."""
-    return SHARED_PARTS / shared_row(name)["file"]
+    """Path of one shared part's mesh file. Without the manifest: ``NAME.stl`` under the
+    missing folder, so that parametrizations still collect (their tests are skipped)."""
+    file = shared_row(name)["file"] if MANIFEST else f"{name}.stl"
+    return SHARED_PARTS / file
 
 
-@pytest.fixture(scope="session")
-def shared_parts_dir() -> Path:
-    return SHARED_PARTS
+def pytest_configure(config) -> None:
+    if MISSING and os.environ.get(REQUIRE_ENV) == "1":
+        raise pytest.UsageError(f"{REQUIRE_ENV}=1 and {MISSING}")
+
+
+def pytest_collection_modifyitems(config, items) -> None:
+    """Without the corpus, the tests marked ``shared_parts`` skip with :data:`MISSING`
+    (ahead of any other skip mark, e.g. pytest's for an empty parameter set)."""
+    if MISSING:
+        skip = pytest.mark.skip(reason=MISSING)
+        for item in items:
+            if item.get_closest_marker(MARKER):
+                item.add_marker(skip, append=False)
+
+
+def pytest_terminal_summary(terminalreporter, exitstatus, config) -> None:
+    skipped = [r for r in terminalreporter.stats.get("skipped", [])
+               if getattr(r, "longrepr", None) and MISSING and MISSING in str(r.longrepr)]
+    if skipped:
+        terminalreporter.write_line(f"{len(skipped)} tests skipped: {MISSING}")
 
 
 @pytest.fixture(scope="session")

@@ -8,6 +8,7 @@ from typing import NamedTuple
 import numpy as np
 import pytest
 import trimesh
+from scipy.spatial import cKDTree
 
 from planner.errors import PpgpError
 from planner.jsonio import dumps
@@ -59,9 +60,18 @@ def feature_zone(part, name: str) -> np.ndarray:
     return private
 
 
+def hidden_vertex_count(part, private) -> int:
+    """Vertices used by private faces and by no public face, counted from the faces alone:
+    no two vertices of the part are within the audit's 1 um, so proximity adds none."""
+    nearest, _ = cKDTree(part.mesh.vertices).query(part.mesh.vertices, k=2)
+    assert nearest[:, 1].min() > 1e-6
+    return len(set(part.mesh.faces[private].ravel()) - set(part.mesh.faces[~private].ravel()))
+
+
 @pytest.fixture(scope="module")
 def connector():
-    """The connector with its pin cavity (1536 of 2092 faces, 520 private-only vertices)."""
+    """The connector with its pin cavity (most of its faces, hundreds of private-only
+    vertices; the counts depend on manifold3d's triangulation)."""
     part = load_part("builtin:connector")
     return part, feature_zone(part, "pin_cavity")
 
@@ -88,8 +98,9 @@ def test_a_private_zone_left_in_place_is_revealed_and_leaked(connector, unmasked
     part, private = connector
     report = audit_package(unmasked, part, private)
     assert report["revealed_fraction"] == 1.0 and report["private_hausdorff_mm"] == 0.0
-    assert report["private_only_vertices"] == 520
-    assert report["leaked_private_vertices"] == 520
+    hidden = hidden_vertex_count(part, private)
+    assert hidden > 100
+    assert report["private_only_vertices"] == report["leaked_private_vertices"] == hidden
     assert report["replacement_corner_vertices"] == 0
 
 
@@ -98,7 +109,7 @@ def test_delete_leaks_no_vertex_and_hides_a_large_feature(connector):
     for masked in (hand_delete(part, private), mask_part(part, private, "delete")):
         report = audit_package(package_for(part, masked), part, private)
         assert report["leaked_private_vertices"] == 0
-        assert report["private_only_vertices"] == 520
+        assert report["private_only_vertices"] == hidden_vertex_count(part, private)
         # only private samples within 0.5 mm of the cavity's rim are near public surface
         assert report["revealed_fraction"] < 0.1
         assert report["private_hausdorff_mm"] > 2.0
@@ -132,6 +143,7 @@ def test_hull_corners_are_counted_apart_from_leaks(connector):
     assert report["volume_ratio"] is None  # shells side by side, not zippered: not closed
 
 
+@pytest.mark.shared_parts
 def test_similarity_falls_as_more_of_the_part_is_removed():
     part = load_part(shared_path("gello_xarm7_l1"))
     x = part.mesh.triangles_center[:, 0]
@@ -184,6 +196,7 @@ def test_a_box_over_a_flat_face_reveals_the_face(box):
     assert report["similarity"] > 0.99
 
 
+@pytest.mark.shared_parts
 def test_the_audit_is_deterministic_and_json_ready():
     part = load_part(shared_path("gello_xarm7_l1"))
     zone = part.mesh.triangles_center[:, 2] > np.quantile(part.mesh.triangles_center[:, 2], 0.9)

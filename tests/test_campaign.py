@@ -1,12 +1,15 @@
-"""Campaign files: parsing, defaults, overrides, paths relative to the file, one-line errors."""
+"""Campaign files: parsing, defaults, overrides, paths relative to the file, labels of built-in
+parts by feature name, one-line errors."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from planner.errors import PpgpError
+from planner.owner.part import load_part
 from sim.evaluation.campaign import Settings, one_part_campaign, read_campaign
 from tests.helpers import assert_user_error, run_cli
 
@@ -80,6 +83,14 @@ def test_the_one_part_form_names_the_part_after_its_file(tmp_path, monkeypatch):
     ("[[part]]\nname='a'\nfile='a'\nlabels=['l']\n[[part]]\nname='a'\nfile='b'\nlabels=['l']\n",
      "two parts are named 'a'"),
     ("name = [\n", "not valid TOML"),
+    ("[[part]]\nname='a'\nfile='builtin:flange'\nfeatures=['bolt_circle']\n",
+     "features must be a list of labels, each a list of feature names"),
+    ("[[part]]\nname='a'\nfile='builtin:flange'\nfeatures=[]\n", "features must be a list"),
+    ("[[part]]\nname='a'\nfile='builtin:flange'\nfeatures=[[]]\n", "features must be a list"),
+    ("[[part]]\nname='a'\nfile='a.stl'\nfeatures=[['x']]\n", "a.stl is a mesh file"),
+    ("[[part]]\nname='a'\nfile='builtin:flange'\nlabels=['l']\nfeatures=[['x']]\n",
+     "labels or features, not both"),
+    ("[[part]]\nname='a'\nfile='builtin:flange'\n", "or give features"),
 ])
 def test_a_bad_campaign_is_one_line_naming_the_mistake(tmp_path, text, fragment):
     path = _write(tmp_path, text)
@@ -98,3 +109,35 @@ def test_the_command_wants_a_campaign_or_a_part(tmp_path):
                       "--labels")
     assert_user_error(run_cli("evaluate", tmp_path / "none.toml", "-o", tmp_path / "r"),
                       "does not exist")
+
+
+def test_features_of_a_builtin_part_are_its_labels_made_when_it_loads(tmp_path):
+    path = _write(tmp_path, "[[part]]\nname = 'flange'\nfile = 'builtin:flange'\n"
+                            "features = [['bolt_circle'], ['bolt_circle', 'centre_bore']]\n")
+    (entry,) = read_campaign(path).parts
+    assert entry.labels == () and entry.label_paths == () and entry.nested
+    assert entry.features == (("bolt_circle",), ("bolt_circle", "centre_bore"))
+    assert entry.label_names == ("features bolt_circle", "features bolt_circle+centre_bore")
+    part = load_part("builtin:flange")
+    small, large = entry.load_labels(part)
+    bolts, bore = part.features["bolt_circle"], part.features["centre_bore"]
+    assert np.array_equal(np.flatnonzero(small.private), bolts)
+    assert np.array_equal(np.flatnonzero(large.private), np.union1d(bolts, bore))
+    area = part.mesh.area_faces
+    assert large.gamma == pytest.approx(area[np.union1d(bolts, bore)].sum() / area.sum(),
+                                        rel=1e-12)
+    assert small.part_sha256 == large.part_sha256 == part.sha256
+
+
+def test_features_that_the_part_lacks_or_that_are_not_nested_are_refused(tmp_path):
+    part = load_part("builtin:flange")
+    for features, fragment in (("[['bolt_circles']]", "has no feature 'bolt_circles'"),
+                               ("[['centre_bore'], ['bolt_circle']]", "is not nested in")):
+        path = _write(tmp_path, "[[part]]\nname = 'flange'\nfile = 'builtin:flange'\n"
+                                f"features = {features}\n")
+        (entry,) = read_campaign(path).parts
+        with pytest.raises(PpgpError) as error:
+            entry.load_labels(part)
+        assert fragment in str(error.value) and "\n" not in str(error.value)
+        assert_user_error(run_cli("evaluate", path, "-o", tmp_path / "r"), fragment)
+        assert not (tmp_path / "r").exists()

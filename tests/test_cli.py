@@ -10,7 +10,7 @@ import pytest
 from planner.owner.builtin import BUILTIN_NAMES, DEFAULT_PART
 from planner.owner.part import load_part
 from ppgp.cli.app import COMMANDS as COMMAND_TABLE
-from tests.conftest import SHARED_NAMES, shared_path
+from tests.conftest import SHARED_NAMES, shared_param, shared_path
 from tests.helpers import assert_user_error, run_cli
 
 COMMANDS = sorted(COMMAND_TABLE)
@@ -50,7 +50,7 @@ def _check_poses_document(document, part):
         assert abs(lowest) < 1e-9 and pose["margin"] > 0
 
 
-@pytest.mark.parametrize("spec", [str(shared_path(n)) for n in SHARED_NAMES]
+@pytest.mark.parametrize("spec", [shared_param(str(shared_path(n))) for n in SHARED_NAMES]
                          + [f"builtin:{n}" for n in BUILTIN_NAMES])
 def test_poses_runs_with_auto_units_on_every_part(tmp_path, spec):
     out = tmp_path / "poses.json"
@@ -63,6 +63,7 @@ def test_poses_runs_with_auto_units_on_every_part(tmp_path, spec):
     assert document["poses"], "every part here has a pose above p = 0.01"
 
 
+@pytest.mark.shared_parts
 def test_poses_output_is_byte_identical_across_runs(tmp_path):
     spec = str(shared_path("gello_franka_l6"))
     run_cli("poses", spec, "-o", tmp_path / "a.json")

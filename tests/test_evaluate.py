@@ -139,7 +139,9 @@ def test_the_demo_runs_the_whole_chain_and_says_where_the_report_is(tmp_path, co
 
 
 def test_the_one_part_form_runs_and_refuses_labels_of_another_part(tmp_path, coacd_cache):
-    labels = REPO / "campaigns" / "labels" / "builtin_flange.nested-1.labels.json"
+    labels = tmp_path / "bolt_circle.labels.json"
+    made = run_cli("label", "builtin:flange", "--feature", "bolt_circle", "-o", labels)
+    assert made.exit_code == 0, made.stderr
     result = run_cli("evaluate", "--part", "builtin:flange", "--units", "m", "--labels", labels,
                      "--n", "20", "--sim-grasps", "1", "--cache", coacd_cache,
                      "-o", tmp_path / "one")

@@ -108,6 +108,7 @@ def test_box_on_a_builtin_part_picks_the_faces_with_centroids_inside(flange):
     assert np.array_equal(mask, _expected(flange, inside))
 
 
+@pytest.mark.shared_parts
 def test_box_on_a_shared_part_uses_the_file_frame_and_units(shared, shared_raw):
     assert shared.units == "mm"
     centroids = shared_raw.triangles_center
@@ -121,6 +122,7 @@ def test_box_on_a_shared_part_uses_the_file_frame_and_units(shared, shared_raw):
     assert 0.0 < labels.gamma < 1.0
 
 
+@pytest.mark.shared_parts
 def test_box_is_closed_on_its_boundary(shared, shared_raw):
     centroids = shared_raw.triangles_center
     on_plane = centroids[:, 2] == centroids[:, 2].min()  # the lowest face's triangles
@@ -131,6 +133,7 @@ def test_box_is_closed_on_its_boundary(shared, shared_raw):
     assert np.array_equal(mask, _expected(shared, on_plane))
 
 
+@pytest.mark.shared_parts
 def test_sphere_on_a_shared_part(shared, shared_raw):
     centroids = shared_raw.triangles_center
     center = centroids.mean(axis=0)
@@ -172,6 +175,7 @@ def test_feature_gives_exactly_its_faces_and_their_area_share(flange, name):
     assert labels.gamma == pytest.approx(area / total, rel=1e-12)
 
 
+@pytest.mark.shared_parts
 def test_feature_errors_name_the_choices(flange, shared):
     with pytest.raises(PpgpError, match="bolt_circle, centre_bore"):
         select_feature(flange, "keyway")
@@ -335,6 +339,7 @@ def test_check_nested(flange):
         check_nested([small, large, small])
 
 
+@pytest.mark.shared_parts
 @pytest.mark.parametrize("name", ["gello_franka_l6", "odri_frame_connector", "tm_featuretype"])
 def test_growing_spheres_give_nested_private_sets_and_non_decreasing_gamma(name):
     part = load_part(shared_path(name))
@@ -353,6 +358,7 @@ def test_growing_spheres_give_nested_private_sets_and_non_decreasing_gamma(name)
 # ---- the command line -----------------------------------------------------------------------
 
 
+@pytest.mark.shared_parts
 def test_cli_writes_the_labels_of_the_api(tmp_path, shared, shared_raw):
     lower, upper = _gap_box(shared_raw.triangles_center, (0.0, 0.0, 0.0), (0.4, 1.0, 1.0))
     faces_file = tmp_path / "faces.txt"

@@ -27,12 +27,12 @@ from planner.owner.part import load_part
 from planner.owner.replacements import MARGIN, replacement
 from planner.owner.zipper import MERGE_DISTANCE
 from planner.roles import ROLE_MASK, ROLE_PUBLIC
-from tests.conftest import SHARED_NAMES, shared_path, shared_row
+from tests.conftest import SHARED_NAMES, shared_param, shared_path, shared_row
 
 ON_SURFACE = 1e-7  # metres: a public output face lies on its source triangle within this
 LEAK = 1e-6  # metres: no private-only vertex may have an output vertex this close
 CASES = [f"builtin:{name}:{feature}" for name in BUILTIN_NAMES
-         for feature in sorted(build_part(name).features)] + [f"shared:{n}" for n in SHARED_NAMES]
+         for feature in sorted(build_part(name).features)] + [shared_param(f"shared:{n}") for n in SHARED_NAMES]
 OPEN_SHARED = [n for n in SHARED_NAMES if shared_row(n)["watertight"] == "False"]
 REPLACING = ("bbox", "hull")
 CUBE = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) * MARGIN
@@ -288,7 +288,7 @@ def test_a_flat_component_gets_a_slab_around_it(method):
 
 
 @pytest.mark.parametrize("method", METHODS)
-@pytest.mark.parametrize("spec", ["builtin:flange", str(shared_path("ariac_piston_rod"))])
+@pytest.mark.parametrize("spec", ["builtin:flange", shared_param(str(shared_path("ariac_piston_rod")))])
 def test_an_empty_label_leaves_the_part_as_it_was(spec, method):
     part = _part(spec)
     masked = mask_part(part, np.zeros(len(part.mesh.faces), dtype=bool), method)
@@ -337,6 +337,7 @@ def test_masking_is_deterministic(method):
     assert first.notes == second.notes
 
 
+@pytest.mark.shared_parts
 @pytest.mark.parametrize("method", REPLACING)
 @pytest.mark.parametrize("name", OPEN_SHARED)
 def test_open_inputs_say_which_fallback_they_used(name, method):

@@ -35,6 +35,7 @@ def _random_rigid(seed):
     return T
 
 
+@pytest.mark.shared_parts
 def test_auto_units_match_the_manifest_for_at_least_27_of_30():
     right = []
     for row in MANIFEST:
@@ -45,6 +46,7 @@ def test_auto_units_match_the_manifest_for_at_least_27_of_30():
     assert sum(right) >= 27, [r["name"] for r, ok in zip(MANIFEST, right) if not ok]
 
 
+@pytest.mark.shared_parts
 @pytest.mark.parametrize("name", SHARED_NAMES)
 def test_shared_part_loads_into_a_consistent_part_frame(name):
     part = load_part(shared_path(name))
@@ -71,6 +73,7 @@ def test_shared_part_loads_into_a_consistent_part_frame(name):
     assert part.bodies == int(row["bodies"])
 
 
+@pytest.mark.shared_parts
 @pytest.mark.parametrize("name", ["tm_angle_block", "gello_franka_l6", "so101_upper_arm"])
 def test_part_frame_does_not_depend_on_how_the_file_is_posed(tmp_path, name):
     original = load_part(shared_path(name))

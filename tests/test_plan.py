@@ -20,7 +20,7 @@ from planner.package import UploadPackage, write_package
 from planner.roles import ROLE_MASK, ROLE_PUBLIC
 from planner.service.plan import PlanParams, plan_grasps
 from planner.service.robustness import RobustnessParams
-from tests.conftest import shared_path
+from tests.conftest import shared_param, shared_path
 from tests.helpers import assert_user_error, run_cli
 
 GRIPPER = load_gripper("franka_hand")
@@ -53,7 +53,8 @@ CASES = {
 }
 
 
-@pytest.fixture(scope="module", params=sorted(CASES))
+@pytest.fixture(scope="module",
+                params=[shared_param(k) if k == "l6-hull" else k for k in sorted(CASES)])
 def planned(request):
     _, package = _package(*CASES[request.param])
     return package, plan_grasps(package, GRIPPER, PARAMS)

@@ -15,6 +15,8 @@ from planner.roles import ROLE_PUBLIC
 from tests.conftest import SHARED_NAMES, shared_path, shared_row
 from tests.helpers import run_cli
 
+pytestmark = pytest.mark.shared_parts  # every test here reads the real parts
+
 
 def _first_third_box(path) -> list[float]:
     """A box in the file's frame and units over the first third of its longest axis."""

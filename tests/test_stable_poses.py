@@ -14,7 +14,7 @@ from planner.owner import stable_poses as sp
 from planner.owner.stable_poses import StablePose, compute_stable_poses, select_poses
 from planner.owner.builtin import BUILTIN_NAMES
 from planner.owner.part import load_part
-from tests.conftest import SHARED_NAMES, shared_path, shared_row
+from tests.conftest import SHARED_NAMES, shared_param, shared_path, shared_row
 
 
 # ---------------------------------------------------------------- independent reference formulas
@@ -222,7 +222,8 @@ def test_flat_tetrahedron_topples_off_its_base_onto_the_face_it_leans_towards():
 
 
 TRANSFORM_CASES = ["cube", "box off-centre com", "cylinder", "icosphere", "moved capsule",
-                   "tm_angle_block", "odri_stopper_bracket", "so101_leader_handle"]
+                   *map(shared_param, ["tm_angle_block", "odri_stopper_bracket",
+                                       "so101_leader_handle"])]
 
 
 def _transform_case(name):
@@ -356,6 +357,7 @@ def test_agrees_with_trimesh_on_primitives(name):
     assert dp <= 1e-12 and max(unmatched) == 0.0 and same_top
 
 
+@pytest.mark.shared_parts
 @pytest.mark.parametrize("name", SHARED_NAMES)
 def test_agrees_with_trimesh_on_the_shared_parts(name):
     dp, unmatched, same_top = agreement(*_shared_mesh(name))
@@ -377,6 +379,7 @@ def test_agrees_with_trimesh_on_the_builtin_parts(name):
 # ---------------------------------------------------------------- ordering, determinism, frames
 
 
+@pytest.mark.shared_parts
 def test_order_is_by_probability_then_normal():
     cube = compute_stable_poses(trimesh.creation.box((1.0, 1.0, 1.0)))
     assert [tuple(np.round(p.normal, 9) + 0.0) for p in cube] == [
@@ -388,6 +391,7 @@ def test_order_is_by_probability_then_normal():
     assert probabilities == sorted(probabilities, reverse=True)
 
 
+@pytest.mark.shared_parts
 def test_identical_inputs_give_identical_outputs():
     mesh, com = _shared_mesh("so101_motor_holder")
     first = compute_stable_poses(mesh.copy(), com.copy())
@@ -399,6 +403,7 @@ def test_identical_inputs_give_identical_outputs():
         assert np.array_equal(a.normal, b.normal)
 
 
+@pytest.mark.shared_parts
 def test_moving_the_mesh_moves_the_normals_and_keeps_the_probabilities():
     mesh, com = _shared_mesh("gello_xarm7_l4")
     T = trimesh.transformations.random_rotation_matrix(seed=11)

@@ -46,8 +46,8 @@ coverage-monotonicity argument (Section IV).
 labels.json (``ppgp.labels/1``, :func:`labels_document`): ``format``; ``part`` (name),
 ``part_sha256``, ``units`` and ``scale_to_m`` of the loaded part; ``faces`` (its face count);
 ``selectors`` (the canonical records above, in order); ``private_faces`` (sorted face
-indices); ``private_count``; ``gamma`` (private area / total area, from
-``part.mesh.area_faces``).
+indices); ``private_count``; ``gamma`` (private area / total area, from ``part.face_areas``,
+summed exactly: the same bytes on every CPU and numpy).
 """
 
 from __future__ import annotations
@@ -411,9 +411,13 @@ def read_face_file(path: str | Path) -> np.ndarray:
 
 
 def gamma_of(part: Part, private: np.ndarray) -> float:
-    """Private area / total area of ``part.mesh`` for (F,) bool ``private`` (paper III-C)."""
-    areas = part.mesh.area_faces
-    return float(areas[private].sum() / areas.sum())
+    """Private area / total area of ``part.mesh`` for (F,) bool ``private`` (paper III-C).
+
+    From the file-frame face areas, each sum correctly rounded (``math.fsum``), so that gamma
+    depends on the file and the faces only, not on the CPU's BLAS kernel or numpy's summation
+    order."""
+    areas = part.face_areas
+    return math.fsum(areas[private]) / math.fsum(areas)
 
 
 def labels_from_masks(part: Part, selectors: Sequence[Mapping],

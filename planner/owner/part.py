@@ -52,6 +52,9 @@ class Part:
     bodies : int, connected components of faces (by shared edges)
     sha256 : str, hash of the loaded geometry (file-frame vertices, faces, scale); labels and
         packages made for a part carry it so they cannot be used with another part
+    face_areas : (F,) float, m^2, each face's area from the file-frame vertices (in metres),
+        which ``sha256`` pins: unlike ``mesh.area_faces`` it does not depend on the BLAS
+        kernel that rotated the vertices into the part frame (the last bits do, per CPU)
     notes : tuple of str, what the loader guessed or repaired, for the user
     features : dict name -> (k,) int face indices of ``mesh`` (built-in parts only)
     """
@@ -69,6 +72,7 @@ class Part:
     inertia: np.ndarray
     bodies: int
     sha256: str
+    face_areas: np.ndarray
     notes: tuple[str, ...] = ()
     features: dict[str, np.ndarray] = field(default_factory=dict)
 
@@ -265,6 +269,7 @@ def load_part(
         inertia=np.diag(moments),
         bodies=bodies,
         sha256=sha256,
+        face_areas=metric.area_faces,
         notes=tuple(notes),
         features=features,
     )

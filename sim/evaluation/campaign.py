@@ -22,7 +22,19 @@ A campaign is a TOML file (``ppgp evaluate CAMPAIGN.toml``)::
     units = "auto"                    # auto|m|cm|mm|in (default auto)
     labels = ["labels/gello_franka_l6.labels.json"]   # one or more; more = nested sequence
 
-Paths are relative to the campaign file's folder. A part with several label files is a nested
+    [[part]]
+    name = "flange"
+    file = "builtin:flange"
+    features = [["bolt_circle"], ["bolt_circle", "centre_bore"]]   # instead of labels
+
+A part gives ``labels`` (label files made by ``ppgp label``) or, for a built-in part only,
+``features``: one list of feature names per label (``ppgp parts`` lists them), each label the
+union of its features' faces, made from the part when the campaign loads. A built-in part's
+triangulation changes with the manifold3d version, and a label file records face indices and
+the part's hash, so label files of built-in parts would hold for one version only; features
+hold for all.
+
+Paths are relative to the campaign file's folder. A part with several labels is a nested
 study (paper Fig. 6): its Table I entry uses the first (smallest) label, and it gets the
 privacy-coverage and robustness-coverage curves. ``--n``, ``--sim-grasps`` and the other
 command-line options override ``[defaults]``.
@@ -40,7 +52,9 @@ from pathlib import Path
 from typing import Any
 
 from planner.errors import PpgpError
+from planner.owner.labels import Labels, check_nested, make_labels, read_labels
 from planner.owner.masking import METHODS
+from planner.owner.part import BUILTIN_PREFIX, Part
 from sim.body import DEFAULT_THRESHOLD
 
 UNITS = ("auto", "m", "cm", "mm", "in")
@@ -50,9 +64,11 @@ _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
 @dataclass(frozen=True)
 class PartEntry:
     """One part of a campaign: ``name``, ``file`` (a path or ``builtin:NAME``, as written),
-    ``units``, ``labels`` (label files as written, nested when more than one); ``path`` and
-    ``label_paths``: the same resolved against the campaign file's folder (what is opened;
-    reports record the written forms, so they do not depend on where the checkout is)."""
+    ``units``, and its labels (nested when more than one): ``labels``, label files as written,
+    or ``features``, one tuple of feature names per label (a built-in part; ``labels`` is then
+    empty). ``path`` and ``label_paths``: the file and label files resolved against the
+    campaign file's folder (what is opened; reports record the written forms, so they do not
+    depend on where the checkout is)."""
 
     name: str
     file: str
@@ -60,10 +76,31 @@ class PartEntry:
     labels: tuple[str, ...]
     path: str
     label_paths: tuple[str, ...]
+    features: tuple[tuple[str, ...], ...] = ()
+
+    @property
+    def label_names(self) -> tuple[str, ...]:
+        """What each label is called in messages: its file, or ``features A+B``."""
+        return self.labels or tuple("features " + "+".join(f) for f in self.features)
 
     @property
     def nested(self) -> bool:
-        return len(self.labels) > 1
+        return len(self.label_names) > 1
+
+    def load_labels(self, part: Part) -> list[Labels]:
+        """The labels of this entry for ``part`` (loaded from ``path``): the label files read
+        and checked to be ``part``'s, or made from the features; checked to be nested."""
+        if self.features:
+            try:
+                labels = [make_labels(part, [{"kind": "feature", "name": name} for name in names])
+                          for names in self.features]
+            except PpgpError as error:
+                raise PpgpError(f"campaign part {self.name!r}: {error}") from None
+        else:
+            labels = [read_labels(path, part) for path in self.label_paths]
+        if len(labels) > 1:
+            check_nested(labels, list(self.label_names))
+        return labels
 
 
 @dataclass(frozen=True)
@@ -133,7 +170,7 @@ def _real(value: Any) -> bool:
 
 
 def _resolve(base: Path, value: str) -> str:
-    return value if value.startswith("builtin:") else str((base / value).resolve())
+    return value if value.startswith(BUILTIN_PREFIX) else str((base / value).resolve())
 
 
 def _check_name(name: Any, where: str) -> str:
@@ -143,32 +180,50 @@ def _check_name(name: Any, where: str) -> str:
     return name
 
 
+def _features(raw: Any, where: str) -> tuple[tuple[str, ...], ...]:
+    if (not isinstance(raw, list) or not raw
+            or not all(isinstance(names, list) and names
+                       and all(isinstance(n, str) and n for n in names) for names in raw)):
+        raise PpgpError(f"{where}: features must be a list of labels, each a list of feature "
+                        'names, e.g. [["bolt_circle"], ["bolt_circle", "centre_bore"]]')
+    return tuple(tuple(names) for names in raw)
+
+
 def _part_entry(raw: Any, index: int, base: Path) -> PartEntry:
     where = f"campaign [[part]] #{index + 1}"
     if not isinstance(raw, dict):
         raise PpgpError(f"{where}: must be a table with name, file, units and labels")
-    unknown = sorted(set(raw) - {"name", "file", "units", "labels"})
+    unknown = sorted(set(raw) - {"name", "file", "units", "labels", "features"})
     if unknown:
         raise PpgpError(f"{where}: unknown key {unknown[0]!r}: a part has name, file, units, "
-                        "labels")
+                        "labels or features")
     name = _check_name(raw.get("name"), where)
+    where = f"{where} ({name})"
     file = raw.get("file")
     if not isinstance(file, str) or not file:
-        raise PpgpError(f"{where} ({name}): file must be a mesh path or builtin:NAME")
+        raise PpgpError(f"{where}: file must be a mesh path or builtin:NAME")
     units = raw.get("units", "auto")
     if units not in UNITS:
-        raise PpgpError(f"{where} ({name}): units {units!r}: use one of {', '.join(UNITS)}")
+        raise PpgpError(f"{where}: units {units!r}: use one of {', '.join(UNITS)}")
+    if "features" in raw:
+        if "labels" in raw:
+            raise PpgpError(f"{where}: give labels or features, not both")
+        if not file.startswith(BUILTIN_PREFIX):
+            raise PpgpError(f"{where}: features name the secret features of a built-in part, "
+                            f"and {file} is a mesh file: give labels made by 'ppgp label'")
+        return _entry(name, file, units, [], base, _features(raw["features"], where))
     labels = raw.get("labels")
     if (not isinstance(labels, list) or not labels
             or not all(isinstance(x, str) and x for x in labels)):
-        raise PpgpError(f"{where} ({name}): labels must be a list of one or more label files "
-                        "(made by 'ppgp label')")
+        raise PpgpError(f"{where}: labels must be a list of one or more label files "
+                        "(made by 'ppgp label'), or give features for a built-in part")
     return _entry(name, file, units, labels, base)
 
 
-def _entry(name: str, file: str, units: str, labels, base: Path) -> PartEntry:
+def _entry(name: str, file: str, units: str, labels, base: Path,
+           features: tuple[tuple[str, ...], ...] = ()) -> PartEntry:
     return PartEntry(name, file, units, tuple(labels), _resolve(base, file),
-                     tuple(str((base / x).resolve()) for x in labels))
+                     tuple(str((base / x).resolve()) for x in labels), features)
 
 
 def _settings(raw: Any) -> Settings:
@@ -212,7 +267,7 @@ def read_campaign(path: str | Path) -> Campaign:
     parts_raw = raw.get("part")
     if not isinstance(parts_raw, list) or not parts_raw:
         raise PpgpError(f"campaign file {path} lists no part: add [[part]] tables with name, "
-                        "file, units and labels")
+                        "file, units and labels (or features)")
     base = path.resolve().parent
     parts = tuple(_part_entry(entry, i, base) for i, entry in enumerate(parts_raw))
     names = [p.name for p in parts]
@@ -228,7 +283,7 @@ def one_part_campaign(part: str, units: str, labels: list[str] | tuple[str, ...]
     after its file (or built-in), default settings."""
     if not labels:
         raise PpgpError("--part needs --labels: one or more label files made by 'ppgp label'")
-    stem = part.split(":", 1)[1] if part.startswith("builtin:") else Path(part).stem
+    stem = part.split(":", 1)[1] if part.startswith(BUILTIN_PREFIX) else Path(part).stem
     name = re.sub(r"[^A-Za-z0-9_.-]", "_", stem)[:64] or "part"
     entry = _entry(_check_name(name, "--part"), part, units, labels, Path.cwd())
     return Campaign(name, Settings(), (entry,))

@@ -45,7 +45,7 @@ from grippers import ParallelJawGripper, load_gripper
 from planner.coverage import mesh_diameter
 from planner.jsonio import write_json_atomic
 from planner.owner.audit import audit_package
-from planner.owner.labels import Labels, check_nested, read_labels
+from planner.owner.labels import Labels
 from planner.owner.masking import mask_part
 from planner.owner.part import Part, load_part
 from planner.owner.stable_poses import compute_stable_poses
@@ -118,10 +118,7 @@ class PartRun:
 def load_entry(entry: PartEntry) -> tuple[Part, list[Labels]]:
     """The part of a campaign entry and its labels (checked: made for this part, nested)."""
     part = load_part(entry.path, units=entry.units, max_faces=MAX_FACES)
-    labels = [read_labels(path, part) for path in entry.label_paths]
-    if len(labels) > 1:
-        check_nested(labels, list(entry.labels))
-    return part, labels
+    return part, entry.load_labels(part)
 
 
 def _plan(folder: Path, name: str, package: UploadPackage, gripper: ParallelJawGripper,
