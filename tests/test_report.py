@@ -172,7 +172,8 @@ def test_summary_puts_the_paper_beside_ours(tmp_path, figure):
     assert row("Unmasked (baseline)")[:7] == ["Unmasked (baseline)", "0.938", "n/a", "0.0", "n/a", "n/a", "n/a"]
     text = "\n".join(lines)
     assert "![" in text and "(calibration.png)" in text and "figure6_privacy.png" not in text
-    assert "- deleting lets planned grasps collide: holds. 12.5 % collide (paper: 6.9 %)." in lines
+    assert ("- deleting lets planned grasps collide: holds. 12.5 % collide (paper: 6.9 %). Why: "
+            "the planner saw a hole where the private zone is and planned through it.") in lines
     assert "Brier score 0.1875" in text
 
 

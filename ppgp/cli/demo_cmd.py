@@ -7,15 +7,26 @@ privacy-coverage curve, a nested second label adding its other features
 (delete, bbox, hull) masked, audited and planned on its upload package, the plans measured on
 the true part (coverage, collisions with the true mesh) and simulated in PyBullet, with
 Table I, Figures 6-7, the calibration and ``report/index.html``.
+
+The default part, ``locating_block``, is built so that the run shows the trade-off ppgp
+measures (:mod:`planner.owner.builtin.fixtures`): its secret locating pin carries grasps that
+every mask gives up, deleting it lets the planner put the palm where the pin stands, and its
+box swallows more reachable grasps than its hull.
+
+Every parameter (part, gripper, output and cache folders; click checks the numbers) is checked
+before the first file is written, so a mistake leaves nothing behind.
 """
 
 from __future__ import annotations
 
+import os
 import time
 from pathlib import Path
 
 import click
 
+from grippers import load_gripper
+from planner.errors import PpgpError
 from planner.jsonio import write_json_atomic
 from planner.owner.builtin import DEFAULT_PART, build_part
 from planner.owner.labels import labels_document, make_labels
@@ -25,8 +36,26 @@ from ppgp.cli.app import say
 from ppgp.cli.options import cache_option, open_part
 from ppgp.cli.plan_cmd import gripper_option
 from ppgp.cli.progress import progress_bar
+from sim.body import cache_root
 from sim.evaluation.campaign import one_part_campaign
 from sim.evaluation.evaluate import RunOptions, evaluate
+
+EXECUTABLE_SAMPLE = 2000
+"""Grasps per pose in the demo's sample of the executable set E (the campaign default is
+5000): on locating_block the mean coverage against the whole sample and against its first
+half agree to 0.01 or better (the report's "Executable set" line shows it on every run)."""
+
+
+def _check_writable(folder: Path, what: str) -> None:
+    """PpgpError unless ``folder`` is, or can be created as, a writable folder."""
+    existing = folder.absolute()
+    while not existing.exists():
+        existing = existing.parent
+    if not existing.is_dir():
+        raise PpgpError(f"{what} {folder}: {existing} is a file, not a folder; give another "
+                        f"folder")
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise PpgpError(f"{what} {folder}: cannot write in {existing}; give a writable folder")
 
 
 @click.command("demo")
@@ -37,7 +66,7 @@ from sim.evaluation.evaluate import RunOptions, evaluate
               help="Grasps to plan per stable pose.")
 @click.option("--sim-grasps", type=click.IntRange(min=1), default=20, show_default=True,
               help="Top grasps of the most probable pose simulated per method.")
-@click.option("--workers", type=click.IntRange(min=1), default=2, show_default=True,
+@click.option("--workers", type=click.IntRange(min=1, max=64), default=2, show_default=True,
               help="Processes for planning and simulation (results do not depend on it).")
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
 @cache_option
@@ -47,26 +76,31 @@ def demo_command(part_name, gripper, n, sim_grasps, workers, seed, cache_dir, fo
     """Run the whole chain on a built-in part and say where its report is."""
     start = time.perf_counter()
     out = Path(folder)
+    # every check first: nothing is written unless the whole run can start
+    builtin = build_part(part_name)
+    load_gripper(gripper)
+    _check_writable(out, "output folder")
+    _check_writable(cache_root(cache_dir), "cache folder")
     spec = f"builtin:{part_name}"
     part = open_part(spec, "m", 1_000_000)
     poses = compute_stable_poses(part.mesh, center_mass=[0.0, 0.0, 0.0])
+    features = [builtin.default_feature,
+                *sorted(f for f in part.features if f != builtin.default_feature)]
+    labels = [make_labels(part, [{"kind": "feature", "name": f} for f in features[:k]])
+              for k in range(1, len(features) + 1)]
+    label_files = [out / ("labels.json" if k == 1 else f"labels-{k}.json")
+                   for k in range(1, len(labels) + 1)]
+    campaign = one_part_campaign(spec, "m", [str(p) for p in label_files]).with_overrides(
+        n=n, sim_grasps=sim_grasps, gripper=gripper, executable_sample=EXECUTABLE_SAMPLE)
+
     write_json_atomic(out / "poses.json", poses_document(part, poses, 0.01))
     size = " x ".join(f"{e * 1000:.1f}" for e in part.mesh.extents)
     click.echo(f"part {spec}: {size} mm, {len(part.mesh.faces)} faces, "
                f"{len(poses)} stable poses, the most probable p = {poses[0].probability:.3f}")
-    builtin = build_part(part_name)
-    features = [builtin.default_feature,
-                *sorted(f for f in part.features if f != builtin.default_feature)]
-    label_files = []
-    for k in range(1, len(features) + 1):
-        labels = make_labels(part, [{"kind": "feature", "name": f} for f in features[:k]])
-        path = out / ("labels.json" if k == 1 else f"labels-{k}.json")
-        write_json_atomic(path, labels_document(part, labels))
-        label_files.append(str(path))
-        click.echo(f"private zone {k}: {' + '.join(features[:k])}, {labels.count} faces, "
-                   f"gamma = {labels.gamma:.3f} -> {path}")
-    campaign = one_part_campaign(spec, "m", label_files).with_overrides(
-        n=n, sim_grasps=sim_grasps, gripper=gripper)
+    for k, (label, path) in enumerate(zip(labels, label_files), start=1):
+        write_json_atomic(path, labels_document(part, label))
+        click.echo(f"private zone {k}: {' + '.join(features[:k])}, {label.count} faces, "
+                   f"gamma = {label.gamma:.3f} -> {path}")
     report = out / "report"
     with progress_bar("trials", "trial") as progress:
         metrics = evaluate(campaign, report, RunOptions(seed=seed, workers=workers,

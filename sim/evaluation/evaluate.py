@@ -102,14 +102,15 @@ class RunOptions:
 class PartRun:
     """What :func:`evaluate_part` returns: the part's ``metrics`` (its ``per_part`` entry),
     ``seconds`` per method and stage, ``trials`` (p_f, success) pairs of every simulated
-    trial, the ``figure6`` series (None unless the part is nested) and the two ``figure7``
-    views."""
+    trial, the ``figure6`` series (None unless the part is nested), the two ``figure7``
+    views and ``figure7_method``, the method whose package and plan the right view shows."""
 
     metrics: dict
     seconds: dict
     trials: list
     figure6: dict | None
     figure7: tuple
+    figure7_method: str
 
 
 # --------------------------------------------------------------------------- helpers
@@ -309,11 +310,12 @@ class _PartEvaluation:
         alpha = "-" if coverage is None else f"{coverage:.2f}"
         left = GraspView.from_grasps(
             self.part.mesh.vertices, self.part.mesh.faces, self.labels[0].private,
-            _top_pose_grasps(unmasked, self.top_pose)[:FIGURE7_GRASPS], "original")
+            _top_pose_grasps(unmasked, self.top_pose)[:FIGURE7_GRASPS],
+            "true part, unmasked plan")
         right = GraspView.from_grasps(
             package.vertices, package.faces, package.roles != ROLE_PUBLIC,
             _top_pose_grasps(planned, self.top_pose)[:FIGURE7_GRASPS],
-            f"{method}, alpha = {alpha}")
+            f"{method} package, {method} plan, alpha = {alpha}")
         return left.transformed(T), right.transformed(T)
 
 
@@ -348,7 +350,7 @@ def evaluate_part(entry: PartEntry, loaded: tuple[Part, list[Labels]], settings:
         figure6 = run.figure6(methods[UNMASKED])
     shown = "hull" if "hull" in settings.methods else settings.methods[-1]
     return PartRun(metrics, run.seconds, run.trials, figure6,
-                   run.figure7(shown, methods[shown]["coverage_top_pose"]))
+                   run.figure7(shown, methods[shown]["coverage_top_pose"]), shown)
 
 
 # --------------------------------------------------------------------------- the campaign
@@ -407,7 +409,9 @@ def evaluate(campaign: Campaign, folder: str | Path, options: RunOptions) -> dic
             robustness.append(run.figure6["robustness_coverage"])
         name = f"figure7_{entry.name}.png"
         grasp_views_png(*run.figure7, folder / name, title=entry.name)
-        figure7.append({"part": entry.name, "file": name})
+        left, right = run.figure7
+        figure7.append({"part": entry.name, "file": name, "method": run.figure7_method,
+                        "grasps_original": len(left.p_f), "grasps_masked": len(right.p_f)})
     methods = [UNMASKED, *settings.methods]
     table = table1(per_part, methods)
     p_f = np.array([t[0] for t in trials], dtype=float)

@@ -157,7 +157,8 @@ class GraspView:
     widths : (k,) float, jaw widths, metres: each grasp is drawn as a segment of this length
         along its axis through its centre
     p_f : (k,) float in [0, 1]
-    label : panel title, e.g. ``"original"`` or ``"hull, alpha = 0.81"``
+    label : panel title, e.g. ``"true part, unmasked plan"`` or ``"hull package, hull plan, alpha
+        = 0.81"``
     """
 
     vertices: np.ndarray

@@ -28,6 +28,13 @@ from pathlib import Path
 from urllib.parse import quote
 
 from planner.jsonio import write_bytes_atomic
+from sim.evaluation.explain import (
+    curve_findings,
+    figure7_caption,
+    finding_why,
+    method_name,
+    reading,
+)
 
 CSV_DECIMALS = 6
 TABLE1_FIELDS = ("mean_coverage", "mean_coverage_poses", "pct_collision_true",
@@ -41,8 +48,6 @@ PART_METHOD_FIELDS = ("grasps", "coverage_top_pose", "collision_true", "pct_coll
 POSE_FIELDS = ("pose_id", "probability", "grasps", "executable", "coverage")
 BIN_FIELDS = ("lo", "hi", "count", "mean_p_f", "success_rate")
 STAGES = ("mask", "audit", "plan", "executable", "simulate")
-METHOD_NAMES = {"unmasked": "Unmasked (baseline)", "delete": "Mesh deletion",
-                "bbox": "Bounding box", "hull": "Convex hull"}
 
 __all__ = ["write_report"]
 
@@ -153,10 +158,6 @@ def _fixed(value: float | None, decimals: int) -> str:
     return "n/a" if value is None else f"{value + 0.0:.{decimals}f}"
 
 
-def _method_name(method: str) -> str:
-    return METHOD_NAMES.get(method, method)
-
-
 def _campaign_text(metrics: dict) -> str:
     c = metrics["campaign"]
     return (f"{c['parts']} parts; methods {', '.join(c['methods'])} and the unmasked baseline; "
@@ -175,7 +176,7 @@ def _table1_section(metrics: dict) -> list[_Block]:
     for method, row in metrics["table1"].items():
         theirs = paper.get(method)
         rows.append([
-            _method_name(method),
+            method_name(method),
             _fixed(row.get("mean_coverage"), 3), _fixed(theirs and theirs["mean_coverage"], 2),
             _fixed(row.get("pct_collision_true"), 1),
             _fixed(theirs and theirs["pct_collision_true"], 1),
@@ -198,7 +199,7 @@ def _sample_check_text(check: dict | None) -> list[str]:
     """One paragraph on whether the executable-set sample is large enough (if measured)."""
     if not check:
         return []
-    pairs = ", ".join(f"{_method_name(m)} {_fixed(full, 3)} / {_fixed(half, 3)}"
+    pairs = ", ".join(f"{method_name(m)} {_fixed(full, 3)} / {_fixed(half, 3)}"
                       for m, full in check["mean_coverage"].items()
                       for half in [check["mean_coverage_half_sample"].get(m)])
     return [f"Executable set: a seeded sample of up to {check['sample']} grasps per pose. Mean "
@@ -206,16 +207,21 @@ def _sample_check_text(check: dict | None) -> list[str]:
             f"difference on one part is {_fixed(check['max_abs_difference'], 3)}."]
 
 
-def _findings_section(findings: dict) -> list[_Block]:
-    """The findings of :func:`sim.evaluation.metrics.findings` (each a claim, holds, reason)."""
-    return [_Bullets([f"{f['claim']}: {'holds' if f['holds'] else 'does not hold'}. "
-                      f"{f['reason']}" for f in findings.values()])]
+def _findings_section(metrics: dict) -> list[_Block]:
+    """The Table I findings of :func:`sim.evaluation.metrics.findings` (each a claim, holds,
+    reason) with why, and the Figure 6 findings of :func:`sim.evaluation.explain.curve_findings`."""
+    table = [f"{f['claim']}: {'holds' if f['holds'] else 'does not hold'}. {f['reason']} "
+             f"{finding_why(metrics, name, f)}".strip()
+             for name, f in (metrics.get("findings") or {}).items()]
+    curves = [f"{f['claim']}: {'holds' if f['holds'] else 'does not hold'}. {f['reason']}"
+              for f in curve_findings(metrics)]
+    return [_Bullets(table + curves)] if table or curves else []
 
 
 def _per_part_section(metrics: dict) -> list[_Block]:
     header = ["part", "gamma", "faces", "method", "grasps", "alpha top pose",
               "% collision true", "% collision physics", "lift success", "trials", "similarity"]
-    rows = [[part["name"], _fixed(part["gamma"], 3), str(part["faces"]), _method_name(method),
+    rows = [[part["name"], _fixed(part["gamma"], 3), str(part["faces"]), method_name(method),
              str(r["grasps"]), _fixed(r.get("coverage_top_pose"), 3),
              _fixed(r.get("pct_collision_true"), 1), _fixed(r.get("pct_collision_physics"), 1),
              _fixed(r.get("lift_success"), 3), str(r.get("trials", 0)),
@@ -237,13 +243,15 @@ def _calibration_section(metrics: dict) -> list[_Block]:
 def _figure_files(metrics: dict) -> list[tuple[str, str]]:
     """(file, caption) of every figure metrics lists, in report order."""
     figures = metrics.get("figures", {})
-    named = [("figure6_privacy", "Figure 6 (left): privacy-coverage tradeoff"),
-             ("figure6_robustness", "Figure 6 (right): robustness-coverage tradeoff"),
+    named = [("figure6_privacy", "Figure 6 (left): privacy-coverage tradeoff: coverage of the "
+                                 "plans on the hull masks of a nested part's labels against their "
+                                 "privacy gamma (gamma 0: the unmasked plan)"),
+             ("figure6_robustness", "Figure 6 (right): robustness-coverage tradeoff: coverage of "
+                                    "the first label's hull plan at each threshold tau, against "
+                                    "the executable set at tau = 0"),
              ("calibration", "Reliability diagram: P_F against simulated lift success")]
     files = [(figures[key], caption) for key, caption in named if figures.get(key)]
-    files += [(f["file"], f"Figure 7: {f['part']}, original (left) and masked (right), private "
-                          f"zone in blue, top grasps coloured by P_F")
-              for f in figures.get("figure7", [])]
+    files += [(f["file"], figure7_caption(metrics, f)) for f in figures.get("figure7", [])]
     return files
 
 
@@ -255,8 +263,11 @@ def _document(folder: Path, metrics: dict, csv_files: list[str]) -> list[tuple[s
     files += [(name, name) for name in csv_files]
     sections = [("Campaign", [_campaign_text(metrics)]),
                 ("Table I", _table1_section(metrics))]
-    if metrics.get("findings"):
-        sections.append(("The paper's findings on our parts", _findings_section(metrics["findings"])))
+    if reading(metrics):
+        sections.append(("What the numbers say", [_Bullets(reading(metrics))]))
+    findings = _findings_section(metrics)
+    if findings:
+        sections.append(("The paper's findings on this run", findings))
     sections += [("Per part", _per_part_section(metrics)),
                  ("Calibration", _calibration_section(metrics)),
                  ("Figures", figures or ["No figure was rendered."]),

@@ -16,6 +16,7 @@ from collections.abc import Callable
 import trimesh
 
 from planner.errors import PpgpError
+from planner.owner.builtin.fixtures import locating_block
 from planner.owner.builtin.fluid import hydraulic_block, pipe_tee, valve_body
 from planner.owner.builtin.housings import bearing_housing, connector
 from planner.owner.builtin.part import BuiltinPart
@@ -24,12 +25,12 @@ from planner.owner.builtin.rotary import shaft, spur_gear, v_pulley
 
 _BUILDERS: dict[str, Callable[[], BuiltinPart]] = {
     builder.__name__: builder
-    for builder in (bearing_housing, connector, flange, hydraulic_block, pipe_tee, shaft,
-                    slotted_bracket, spur_gear, v_pulley, valve_body)
+    for builder in (bearing_housing, connector, flange, hydraulic_block, locating_block,
+                    pipe_tee, shaft, slotted_bracket, spur_gear, v_pulley, valve_body)
 }
 
 BUILTIN_NAMES: tuple[str, ...] = tuple(sorted(_BUILDERS))
-DEFAULT_PART = "flange"
+DEFAULT_PART = "locating_block"
 
 __all__ = ["BUILTIN_NAMES", "DEFAULT_PART", "BuiltinPart", "build_part"]
 
