@@ -10,7 +10,7 @@ import trimesh
 
 from planner.errors import PpgpError
 from planner.owner.builtin import (
-    BUILTIN_NAMES, DEFAULT_PART, build_part, fluid, housings, plates, rotary,
+    BUILTIN_NAMES, DEFAULT_PART, build_part, fixtures, fluid, housings, plates, rotary,
 )
 from planner.owner.builtin.csg import Csg
 from planner.owner.builtin.shapes import OVERSHOOT, SECTIONS, box, cylinder
@@ -21,6 +21,7 @@ BUILDERS = {
     "connector": housings.connector,
     "flange": plates.flange,
     "hydraulic_block": fluid.hydraulic_block,
+    "locating_block": fixtures.locating_block,
     "pipe_tee": fluid.pipe_tee,
     "shaft": rotary.shaft,
     "slotted_bracket": plates.slotted_bracket,
@@ -221,11 +222,29 @@ def check_hydraulic_block(part, p):
     assert any_of(holes).all()
 
 
+def check_locating_block(part, p):
+    top = p["height"] + p["pad_height"]
+    pts = centres(part, "locating_pin")
+    pad = on_box(pts, (p["pad_start"], -p["pad_width"] / 2, p["height"]),
+                 (p["pad_end"], p["pad_width"] / 2, top))
+    pin = on_cylinder(pts, p["pin_radius"], (p["pin_x"], 0, top), (p["pin_x"], 0, p["pin_height"]))
+    assert (pad | pin).all() and pad.any() and pin.any()
+    # the secret is exactly what stands proud of the block's top face
+    proud = np.flatnonzero(part.mesh.triangles_center[:, 2] > p["height"] + TOL)
+    assert np.array_equal(proud, part.features["locating_pin"])
+    holes = [on_cylinder(centres(part, "mount_holes"), p["hole_radius"], (p["hole_x"], y, 0),
+                         (p["hole_x"], y, p["height"])) for y in (-p["width"] / 4, p["width"] / 4)]
+    assert any_of(holes).all() and all(hole.any() for hole in holes)
+    wall = 2 * PERIMETER * p["hole_radius"] * p["height"]
+    assert area(part, "mount_holes") == pytest.approx(wall, rel=1e-9)
+
+
 CHECKS = {
     "bearing_housing": check_bearing_housing,
     "connector": check_connector,
     "flange": check_flange,
     "hydraulic_block": check_hydraulic_block,
+    "locating_block": check_locating_block,
     "pipe_tee": check_pipe_tee,
     "shaft": check_shaft,
     "slotted_bracket": check_slotted_bracket,
@@ -237,6 +256,7 @@ VARIANTS = [  # non-default dimensions, to show the checks follow the parameters
     ("flange", {"holes": 8, "pitch_radius": 0.042, "hole_radius": 0.004}),
     ("spur_gear", {"teeth": 31, "module": 0.002}),
     ("connector", {"rows": 1, "columns": 3, "pin_radius": 0.002}),
+    ("locating_block", {"pin_x": 0.03, "pin_height": 0.06, "pad_width": 0.024}),
     ("shaft", {"radii": (0.006, 0.012, 0.009, 0.007), "lengths": (0.02, 0.05, 0.03, 0.02)}),
 ]
 
@@ -300,6 +320,8 @@ def test_features_follow_the_parameters(name, overrides):
 def test_impossible_parameters_are_user_errors():
     with pytest.raises(PpgpError, match="bolt holes"):
         plates.flange(pitch_radius=0.049)
+    with pytest.raises(PpgpError, match="pin must stand on the pad"):
+        fixtures.locating_block(pin_x=0.058)
     with pytest.raises(PpgpError, match="point"):
         rotary.spur_gear(teeth=20, pressure_angle=np.radians(40.0))
 

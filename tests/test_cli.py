@@ -1,4 +1,5 @@
-"""The command line: help and version, ppgp poses on every real and built-in part, the demo."""
+"""The command line: help and version, ppgp poses on every real and built-in part, the demo
+(the trade-off it shows, the report explaining it, its parameters checked first)."""
 
 from __future__ import annotations
 
@@ -113,3 +114,84 @@ def test_plan_process_loads_only_the_planning_side():
     assert "planner.service.plan" in loaded
     for forbidden in ("planner.owner", "sim", "pybullet", "matplotlib", "coacd"):
         assert not any(m == forbidden or m.startswith(forbidden + ".") for m in loaded), forbidden
+
+
+# ---------------------------------------------------------------- the demo
+
+
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory, coacd_cache):
+    """``ppgp demo`` on the default part, cheap settings: 50 grasps planned per pose, 2 of
+    them simulated per method."""
+    out = tmp_path_factory.mktemp("demo") / "demo"
+    result = run_cli("demo", "-o", out, "--n", "50", "--sim-grasps", "2", "--workers", "2",
+                     "--cache", coacd_cache)
+    assert result.exit_code == 0, result.stderr
+    metrics = json.loads((out / "report" / "metrics.json").read_text())
+    return {"out": out, "result": result, "metrics": metrics,
+            "methods": metrics["per_part"][0]["methods"],
+            "html": (out / "report" / "index.html").read_text()}
+
+
+def test_the_demo_runs_the_whole_chain_and_says_where_the_report_is(demo):
+    out, result, methods = demo["out"], demo["result"], demo["methods"]
+    poses = json.loads((out / "poses.json").read_text())
+    labels = json.loads((out / "labels.json").read_text())
+    assert poses["part"] == labels["part"] == DEFAULT_PART
+    assert labels["selectors"] == [{"kind": "feature", "name": "locating_pin"}]
+    assert str(out / "report" / "index.html") in result.stdout
+    assert list(methods) == ["unmasked", "delete", "bbox", "hull"]
+    for method, row in methods.items():
+        line = next(line for line in result.stdout.splitlines() if line.startswith(method))
+        assert 0 < row["grasps"] <= 50 and str(row["grasps"]) in line.split()
+        assert f"{row['success']}/{row['trials']}" in line.replace(" ", "")
+
+
+def test_the_demo_shows_the_privacy_coverage_tradeoff(demo):
+    """The default part is built for it: masking costs coverage, deletion lets grasps collide
+    with the hidden pin, the supersets never collide, and the hull keeps more than the box."""
+    methods = demo["methods"]
+    coverage = {m: row["coverage_top_pose"] for m, row in methods.items()}
+    assert len({round(c, 3) for c in coverage.values()}) == 4, coverage
+    assert max(coverage[m] for m in ("delete", "bbox", "hull")) < coverage["unmasked"] - 0.05
+    assert coverage["hull"] > coverage["bbox"]
+    assert methods["delete"]["collision_true"] > 0
+    assert methods["bbox"]["collision_true"] == methods["hull"]["collision_true"] == 0
+    assert methods["unmasked"]["collision_true"] == 0
+    assert all(f["holds"] for f in demo["metrics"]["findings"].values())
+
+
+def test_the_demo_report_explains_its_numbers(demo):
+    html, methods = demo["html"], demo["methods"]
+    delete = methods["delete"]
+    assert "What the numbers say" in html
+    assert f"{delete['collision_true']} of {delete['grasps']} grasps planned on the delete " \
+           "package collide with the exact true mesh" in html
+    assert "sees free space where the hidden geometry stands" in html
+    assert "Masking costs coverage with delete, bbox, hull" in html
+    assert "convex decomposition (coacd, threshold 0.02)" in html  # why approach collisions
+    assert "Right: the hull upload package" in html and "of the unmasked plan" in html  # Fig. 7
+    assert "does not hold" not in html
+    assert "coverage never increases with privacy (locating_block" in html
+
+
+@pytest.mark.parametrize("args, fragment", [
+    (["--gripper", "nosuch"], "nosuch"),
+    (["--part", "nosuch"], "nosuch"),
+    (["--n", "0"], "--n"),
+    (["--sim-grasps", "-1"], "--sim-grasps"),
+    (["--workers", "100000"], "--workers"),
+])
+def test_demo_refuses_bad_parameters_before_writing_anything(tmp_path, args, fragment):
+    out = tmp_path / "demo"
+    assert_user_error(run_cli("demo", "-o", out, "--cache", tmp_path / "cache", *args), fragment)
+    assert not out.exists() and not (tmp_path / "cache").exists()
+    out.mkdir()  # an existing empty folder stays empty
+    assert_user_error(run_cli("demo", "-o", out, "--cache", tmp_path / "cache", *args), fragment)
+    assert not any(out.iterdir())
+
+
+def test_demo_refuses_an_output_folder_inside_a_file(tmp_path):
+    (tmp_path / "file").write_text("x")
+    assert_user_error(run_cli("demo", "-o", tmp_path / "file" / "demo"), "is a file")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]

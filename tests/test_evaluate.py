@@ -1,4 +1,4 @@
-"""``ppgp evaluate`` end to end on a small campaign of a built-in part, and the demo."""
+"""``ppgp evaluate`` end to end on a small campaign of a built-in part (the demo: test_cli)."""
 
 from __future__ import annotations
 
@@ -6,7 +6,6 @@ import json
 
 import pytest
 
-from planner.owner.builtin import DEFAULT_PART
 from sim.evaluation.evaluate import TAUS, UNMASKED
 from tests.conftest import REPO
 from tests.helpers import assert_user_error, run_cli
@@ -118,24 +117,6 @@ def test_the_ci_campaign_meets_its_committed_baseline(campaign):
     path.write_text(json.dumps(worse))
     result = run_cli("regress", path, "--baseline", metrics)
     assert result.exit_code == 1 and "flange" in result.stdout and "hull" in result.stdout
-
-
-def test_the_demo_runs_the_whole_chain_and_says_where_the_report_is(tmp_path, coacd_cache):
-    out = tmp_path / "demo"
-    result = run_cli("demo", "-o", out, "--n", "50", "--sim-grasps", "2", "--workers", "1",
-                     "--cache", coacd_cache)
-    assert result.exit_code == 0, result.stderr
-    poses = json.loads((out / "poses.json").read_text())
-    labels = json.loads((out / "labels.json").read_text())
-    assert poses["part"] == labels["part"] == DEFAULT_PART
-    assert str(out / "report" / "index.html") in result.stdout
-    metrics = json.loads((out / "report" / "metrics.json").read_text())
-    methods = metrics["per_part"][0]["methods"]
-    assert list(methods) == [UNMASKED, *METHODS]
-    for method, row in methods.items():
-        line = next(l for l in result.stdout.splitlines() if l.startswith(method))
-        assert 0 < row["grasps"] <= 50 and str(row["grasps"]) in line.split()
-        assert f"{row['success']}/{row['trials']}" in line.replace(" ", "")
 
 
 def test_the_one_part_form_runs_and_refuses_labels_of_another_part(tmp_path, coacd_cache):

@@ -204,3 +204,83 @@ def test_the_executable_sample_check_is_stated(tmp_path):
     assert "up to 5000 grasps per pose" in summary
     assert "Convex hull 0.500 / 0.512" in summary and "one part is 0.062" in summary
     assert "up to 5000 grasps per pose" in (tmp_path / "index.html").read_text()
+
+
+def _page(tmp_path, metrics) -> str:
+    tmp_path.mkdir()
+    write_report(tmp_path, metrics)
+    return (tmp_path / "index.html").read_text()
+
+
+def test_the_explanations_follow_the_numbers(tmp_path):
+    """Each sentence is chosen by the run's numbers: changing them changes what is said."""
+    metrics = _metrics()
+    page = _page(tmp_path / "a", metrics)
+    # the hand-made run: every mask below the unmasked 0.9375, delete collides in 2 of 17
+    assert ("mean alpha 0.938 planned on the unmasked part (17 grasps on the top pose) "
+            "against delete 0.812 (17 grasps), bbox 0.562 (17 grasps), hull 0.688") in page
+    assert "Masking costs coverage with delete, bbox, hull" in page
+    assert "2 of 17 grasps planned on the delete package collide with the exact true mesh" in page
+    assert "sees free space where the hidden geometry stands" in page
+    assert "0 of 17 grasps planned on the hull package collide" in page
+    # approach collisions: each method's count, and why the physics differs from the mesh
+    assert "delete 2 of 8" in page and "unmasked 0 of 8" in page
+    assert "convex decomposition (coacd)" in page and "bulge past concave true surfaces" in page
+    assert "The unmasked plan, collision-free on the exact true mesh, had none" in page
+
+    for part in metrics["per_part"]:  # now nothing collides and masking costs nothing
+        for record in part["methods"].values():
+            record["collision_true"] = record["approach_collisions"] = 0
+            record["outcomes"] = {"lifted": 4}
+    for row in metrics["table1"].values():
+        row["mean_coverage"] = 0.9375
+    metrics["campaign"]["coacd_threshold"] = 0.05
+    metrics["per_part"][0]["methods"]["unmasked"]["approach_collisions"] = 3
+    page = _page(tmp_path / "b", metrics)
+    assert "No mask costs coverage here" in page and "Masking costs coverage" not in page
+    assert "the deleted zone is not in the way of any planned grasp" in page
+    assert "sees free space" not in page
+    assert "coacd, threshold 0.05" in page
+    assert "so its 3 approach collisions are that bulge (or the table)" in page
+
+
+def test_the_findings_say_why(tmp_path):
+    metrics = _metrics()
+    metrics["figure6"] = {
+        "privacy_coverage": [{"part": "alpha_part", "method": "hull", "points": [
+            {"gamma": 0.0, "coverage": 0.9}, {"gamma": 0.125, "coverage": 0.7},
+            {"gamma": 0.25, "coverage": 0.75}]}],
+        "robustness_coverage": [{"part": "alpha_part", "method": "hull", "points": [
+            {"tau": 0.0, "coverage": 0.8, "exact": True}, {"tau": 1.0, "coverage": 0.0,
+                                                            "exact": True}]}]}
+    page = _page(tmp_path / "a", metrics)
+    # hull 0.688 against bbox 0.562 in table1, but the finding given says it does not hold:
+    # the report explains the finding it is given, with the numbers of the table
+    assert "hull keeps more coverage than bbox: does not hold." in page
+    assert ("the hull and bbox plans are samples of n = 100 grasps from larger candidate "
+            "sets") not in page  # 8 and 9 grasps < n: the plans are complete
+    assert "with complete plans the box must block at least what the hull blocks" in page
+    assert ("coverage never increases with privacy (alpha_part, hull masks of nested labels): "
+            "does not hold. alpha 0.900 at gamma 0.000, 0.700 at gamma 0.125, 0.750 at gamma "
+            "0.250") in page
+    assert ("coverage never increases with the robustness threshold (alpha_part, hull): "
+            "holds.") in page
+
+    metrics["campaign"]["n"] = 8  # the plans hold n grasps: samples of larger sets
+    page = _page(tmp_path / "b", metrics)
+    assert "the hull and bbox plans are samples of n = 8 grasps" in page
+
+
+def test_figure7_caption_names_the_plan_of_each_panel(tmp_path, figure):
+    metrics = _metrics()
+    metrics["figures"]["figure7"][0].update(method="hull", grasps_original=50, grasps_masked=8)
+    folder = tmp_path / "report"
+    folder.mkdir()
+    shutil.copy(figure, folder / "figure7_alpha_part.png")
+    write_report(folder, metrics)
+    page = (folder / "index.html").read_text()
+    assert ("Left: the true part, the private zone of the first label in blue, with the top 50 "
+            "grasps (by P_F) of the unmasked plan") in page
+    assert ("Right: the hull upload package, what the planner receives, its mask surface (the "
+            "hull faces that replaced the private zone) in blue, with the top 8 grasps of the "
+            "plan made on it; alpha = 0.875") in page

@@ -18,6 +18,7 @@ matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+import trimesh  # noqa: E402
 from matplotlib import patheffects  # noqa: E402
 from matplotlib.cm import ScalarMappable  # noqa: E402
 from matplotlib.colors import Normalize  # noqa: E402
@@ -33,6 +34,7 @@ P_F_CMAP = "RdYlGn"  # red (P_F 0) .. green (P_F 1): no blue, which marks the pr
 PRIVATE_RGB = (0.16, 0.38, 0.90)
 PUBLIC_RGB = (0.72, 0.72, 0.72)
 ZOOM = 1.35  # Figure 7: the cube of axis limits fills the panel (its corners may leave it)
+PAINT_EDGE = 0.05  # Figure 7: faces are split to edges below this fraction of the panel's cube
 AMBIENT = 0.35  # Lambert shading: colour * (AMBIENT + (1 - AMBIENT) * max(0, n . light))
 
 _OUTLINE = patheffects.Stroke(linewidth=3.5, foreground="0.15")  # grasps stand out on grey
@@ -213,9 +215,17 @@ def _eye(elevation: float, azimuth: float) -> np.ndarray:
     return np.array([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)])
 
 
-def _shaded_faces(view: GraspView, eye: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The faces facing the camera as (m, 3, 3) triangles and their (m, 3) Lambert-shaded RGB."""
-    tri = view.vertices[view.faces]
+def _shaded_faces(view: GraspView, eye: np.ndarray,
+                  max_edge: float) -> tuple[np.ndarray, np.ndarray]:
+    """The faces facing the camera as (m, 3, 3) triangles and their (m, 3) Lambert-shaded RGB.
+
+    Faces are first split until no edge is longer than ``max_edge`` (m): matplotlib paints a
+    collection back to front by each polygon's mean depth, so one large face (a block's whole
+    side) would be painted over the walls of a hole behind it."""
+    vertices, faces, source = trimesh.remesh.subdivide_to_size(
+        view.vertices, view.faces, max_edge, max_iter=16, return_index=True)
+    blue = view.blue[source]
+    tri = vertices[faces]
     normals = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     lengths = np.linalg.norm(normals, axis=1)
     front = lengths > 0
@@ -224,7 +234,7 @@ def _shaded_faces(view: GraspView, eye: np.ndarray) -> tuple[np.ndarray, np.ndar
     light = eye + np.array([0.0, 0.0, 0.6])
     light /= np.linalg.norm(light)
     shade = AMBIENT + (1 - AMBIENT) * np.clip(normals @ light, 0.0, 1.0)
-    base = np.where(view.blue[front, None], PRIVATE_RGB, PUBLIC_RGB)
+    base = np.where(blue[front, None], PRIVATE_RGB, PUBLIC_RGB)
     return tri[front], base * shade[:, None]
 
 
@@ -256,7 +266,7 @@ def grasp_views_png(left: GraspView, right: GraspView, path: str | os.PathLike,
         ax = fig.add_axes(rect, projection="3d", computed_zorder=False)
         ax.set_proj_type("ortho")
         ax.view_init(elev=elevation, azim=azimuth)
-        triangles, colours = _shaded_faces(view, eye)
+        triangles, colours = _shaded_faces(view, eye, PAINT_EDGE * 2 * half)
         ax.add_collection3d(Poly3DCollection(triangles, facecolors=colours, edgecolors=colours,
                                              linewidths=0.3, zorder=1))
         order = np.argsort(view.p_f, kind="stable")
