@@ -227,7 +227,8 @@ def check_locating_block(part, p):
     pts = centres(part, "locating_pin")
     pad = on_box(pts, (p["pad_start"], -p["pad_width"] / 2, p["height"]),
                  (p["pad_end"], p["pad_width"] / 2, top))
-    pin = on_cylinder(pts, p["pin_radius"], (p["pin_x"], 0, top), (p["pin_x"], 0, p["pin_height"]))
+    side = p["pin_side"] / 2
+    pin = on_box(pts, (p["pin_x"] - side, -side, top), (p["pin_x"] + side, side, p["pin_height"]))
     assert (pad | pin).all() and pad.any() and pin.any()
     # the secret is exactly what stands proud of the block's top face
     proud = np.flatnonzero(part.mesh.triangles_center[:, 2] > p["height"] + TOL)
@@ -256,7 +257,7 @@ VARIANTS = [  # non-default dimensions, to show the checks follow the parameters
     ("flange", {"holes": 8, "pitch_radius": 0.042, "hole_radius": 0.004}),
     ("spur_gear", {"teeth": 31, "module": 0.002}),
     ("connector", {"rows": 1, "columns": 3, "pin_radius": 0.002}),
-    ("locating_block", {"pin_x": 0.03, "pin_height": 0.06, "pad_width": 0.024}),
+    ("locating_block", {"pin_x": 0.03, "pin_height": 0.06, "pin_side": 0.008}),
     ("shaft", {"radii": (0.006, 0.012, 0.009, 0.007), "lengths": (0.02, 0.05, 0.03, 0.02)}),
 ]
 

@@ -42,8 +42,8 @@ from sim.evaluation.evaluate import RunOptions, evaluate
 
 EXECUTABLE_SAMPLE = 2000
 """Grasps per pose in the demo's sample of the executable set E (the campaign default is
-5000): on locating_block the mean coverage against the whole sample and against its first
-half agree to 0.01 or better (the report's "Executable set" line shows it on every run)."""
+5000): on locating_block the top pose has fewer executable grasps than this (164), so the
+sample is the whole set there; the report's "Executable set" line shows the check."""
 
 
 def _check_writable(folder: Path, what: str) -> None:

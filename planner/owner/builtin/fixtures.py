@@ -16,22 +16,25 @@ def locating_block(
     pad_width: float = 0.03,
     pad_height: float = 0.005,
     pin_x: float = 0.045,
-    pin_radius: float = 0.005,
+    pin_side: float = 0.01,
     pin_height: float = 0.07,
     hole_x: float = -0.045,
     hole_radius: float = 0.0045,
 ) -> BuiltinPart:
     """A fixture block (x in [-length/2, length/2], y in [-width/2, width/2], z in [0, height])
     with a locating boss on top: a raised pad (x in [pad_start, pad_end], y within
-    pad_width/2, pad_height thick) carrying a tall locating pin at x = pin_x up to z =
-    pin_height. Two mounting holes go down through the block at x = hole_x, y = +-width/4.
+    pad_width/2, pad_height thick) carrying a tall square locating pin (pin_side across, at
+    x = pin_x, y = 0) up to z = pin_height. Two mounting holes go down through the block at
+    x = hole_x, y = +-width/4. The pin is square so that the convex hull has planar facets
+    only: a round pin's rim makes fans of nearly coplanar hull facets, and the stable poses
+    then depend on how they are grouped.
 
     Features: ``locating_pin`` (the pad and the pin: everything proud of the block's top) and
     ``mount_holes`` (the hole walls).
     """
-    require(-length / 2 < pad_start < pin_x - pin_radius and pin_x + pin_radius < pad_end
+    require(-length / 2 < pad_start < pin_x - pin_side / 2 and pin_x + pin_side / 2 < pad_end
             <= length / 2, "the pin must stand on the pad, the pad on the block")
-    require(pad_width < width and pin_radius < pad_width / 2, "the pad must fit the block")
+    require(pad_width < width and pin_side < pad_width, "the pad must fit the block")
     require(height + pad_height < pin_height, "the pin must stand above the pad")
     require(-length / 2 < hole_x - hole_radius and hole_x + hole_radius < pad_start,
             "the mounting holes must lie on the block, clear of the pad")
@@ -40,7 +43,8 @@ def locating_block(
     body = csg.solid(box((-length / 2, -width / 2, 0), (length / 2, width / 2, height)))
     boss = csg.union([
         box((pad_start, -pad_width / 2, height / 2), (pad_end, pad_width / 2, top)),
-        cylinder(pin_radius, (pin_x, 0, top / 2), (pin_x, 0, pin_height)),
+        box((pin_x - pin_side / 2, -pin_side / 2, top / 2),
+            (pin_x + pin_side / 2, pin_side / 2, pin_height)),
     ], "locating_pin")
     holes = csg.union(
         [cylinder(hole_radius, (hole_x, y, -OVERSHOOT), (hole_x, y, height + OVERSHOOT))
