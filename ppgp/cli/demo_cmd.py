@@ -3,7 +3,8 @@
 The whole chain, each file the one the matching ``ppgp`` command writes: the part's stable
 poses (``poses.json``); its default secret feature labelled (``labels.json``) and, for the
 privacy-coverage curve, a nested second label adding its other features
-(``labels-2.json``); then ``ppgp evaluate`` on those labels into ``report/``: every method
+(``labels-2.json``); then ``ppgp evaluate`` on those labels, on the most probable stable pose
+(the one the paper's experiments use), into ``report/``: every method
 (delete, bbox, hull) masked, audited and planned on its upload package, the plans measured on
 the true part (coverage, collisions with the true mesh) and simulated in PyBullet, with
 Table I, Figures 6-7, the calibration and ``report/index.html``.
@@ -90,8 +91,12 @@ def demo_command(part_name, gripper, n, sim_grasps, workers, seed, cache_dir, fo
               for k in range(1, len(features) + 1)]
     label_files = [out / ("labels.json" if k == 1 else f"labels-{k}.json")
                    for k in range(1, len(labels) + 1)]
+    # the measurements that show the trade-off are all on the most probable pose, so that is
+    # the only pose planned (min_prob = its probability: planning each further pose costs as
+    # much again)
     campaign = one_part_campaign(spec, "m", [str(p) for p in label_files]).with_overrides(
-        n=n, sim_grasps=sim_grasps, gripper=gripper, executable_sample=EXECUTABLE_SAMPLE)
+        n=n, sim_grasps=sim_grasps, gripper=gripper, executable_sample=EXECUTABLE_SAMPLE,
+        min_prob=poses[0].probability)
 
     write_json_atomic(out / "poses.json", poses_document(part, poses, 0.01))
     size = " x ".join(f"{e * 1000:.1f}" for e in part.mesh.extents)

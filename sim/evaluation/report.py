@@ -160,8 +160,10 @@ def _fixed(value: float | None, decimals: int) -> str:
 
 def _campaign_text(metrics: dict) -> str:
     c = metrics["campaign"]
+    poses = "" if c.get("min_prob") is None else f" (the poses with p >= {c['min_prob']:.3g})"
     return (f"{c['parts']} parts; methods {', '.join(c['methods'])} and the unmasked baseline; "
-            f"gripper {c['gripper']}; n = {c['n']} grasps per stable pose, tau = {c['tau']}; "
+            f"gripper {c['gripper']}; n = {c['n']} grasps per stable pose{poses}, "
+            f"tau = {c['tau']}; "
             f"top {c['sim_grasps']} grasps simulated per part and method; executable set "
             f"sampled up to {c['executable_sample']} candidates per pose; seed {c['seed']}.")
 
