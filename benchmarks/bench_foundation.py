@@ -13,7 +13,7 @@ from pathlib import Path
 
 from planner.owner.builtin import BUILTIN_NAMES
 from planner.owner.part import load_part
-from planner.owner.stable_poses import compute_stable_poses
+from planner.owner.stable_poses import part_stable_poses
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "parts"
 
@@ -31,7 +31,7 @@ def main() -> None:
         start = time.perf_counter()
         part = load_part(spec)
         loaded = time.perf_counter()
-        poses = compute_stable_poses(part.mesh, center_mass=[0.0, 0.0, 0.0])
+        poses = part_stable_poses(part)
         done = time.perf_counter()
         load_times.append(loaded - start)
         pose_times.append(done - loaded)

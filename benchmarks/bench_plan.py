@@ -31,7 +31,7 @@ from grippers import load_gripper
 from planner.owner.builtin import BUILTIN_NAMES
 from planner.owner.masking import METHODS, mask_part
 from planner.owner.part import load_part
-from planner.owner.stable_poses import compute_stable_poses
+from planner.owner.stable_poses import part_stable_poses
 from planner.owner.upload import build_package
 from planner.service.candidates import antipodal_pairs, candidate_contacts, grasps_from_pairs
 from planner.service.plan import PlanParams, plan_grasps
@@ -50,7 +50,7 @@ def shared_files() -> dict[str, Path]:
 
 
 def package_of(part, private, method):
-    poses = compute_stable_poses(part.mesh, center_mass=[0.0, 0.0, 0.0])
+    poses = part_stable_poses(part)
     return build_package(part, mask_part(part, private, method), poses)
 
 

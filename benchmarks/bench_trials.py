@@ -37,7 +37,7 @@ import trimesh
 from grippers import load_gripper
 from planner.owner.masking import mask_part
 from planner.owner.part import load_part
-from planner.owner.stable_poses import compute_stable_poses
+from planner.owner.stable_poses import part_stable_poses
 from planner.owner.upload import build_package
 from planner.service.plan import PlanParams, plan_grasps
 from sim.body import DEFAULT_THRESHOLD, prepare_part_body
@@ -91,7 +91,7 @@ def _bench(spec: str, scratch: Path, cache: Path, gripper, settings: TrialSettin
     t0 = time.perf_counter()
     body = prepare_part_body(part, cache_dir=cache, threshold=threshold)
     cached = time.perf_counter() - t0
-    poses = compute_stable_poses(part.mesh, center_mass=[0.0, 0.0, 0.0])
+    poses = part_stable_poses(part)
     masked = mask_part(part, np.zeros(len(part.mesh.faces), dtype=bool), "delete")
     package = build_package(part, masked, poses)
     document = plan_grasps(package, gripper, PlanParams(n=grasps))

@@ -451,9 +451,9 @@ def drop_test(part, body, poses=None, n: int = DEFAULT_N, seed: int = 0,
     from sim.body import read_manifest
 
     if poses is None:
-        from planner.owner.stable_poses import compute_stable_poses
+        from planner.owner.stable_poses import part_stable_poses
 
-        poses = compute_stable_poses(part.mesh, center_mass=[0.0, 0.0, 0.0])
+        poses = part_stable_poses(part)
     predicted = np.array([pose.probability for pose in poses], dtype=float)
     if len(poses) == 0 or not abs(predicted.sum() - 1.0) <= 1e-6:
         raise ValueError(f"poses must be all the sinks (probabilities summing to 1), got "

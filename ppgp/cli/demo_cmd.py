@@ -32,7 +32,7 @@ from planner.jsonio import write_json_atomic
 from planner.owner.builtin import DEFAULT_PART, build_part
 from planner.owner.labels import labels_document, make_labels
 from planner.owner.pose_file import poses_document
-from planner.owner.stable_poses import compute_stable_poses
+from planner.owner.stable_poses import part_stable_poses
 from ppgp.cli.app import say
 from ppgp.cli.options import cache_option, open_part
 from ppgp.cli.plan_cmd import gripper_option
@@ -67,7 +67,7 @@ def _check_writable(folder: Path, what: str) -> None:
               help="Grasps to plan per stable pose.")
 @click.option("--sim-grasps", type=click.IntRange(min=1), default=20, show_default=True,
               help="Top grasps of the most probable pose simulated per method.")
-@click.option("--workers", type=click.IntRange(min=1, max=64), default=2, show_default=True,
+@click.option("--workers", type=click.IntRange(min=1), default=2, show_default=True,
               help="Processes for planning and simulation (results do not depend on it).")
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
 @cache_option
@@ -84,7 +84,7 @@ def demo_command(part_name, gripper, n, sim_grasps, workers, seed, cache_dir, fo
     _check_writable(cache_root(cache_dir), "cache folder")
     spec = f"builtin:{part_name}"
     part = open_part(spec, "m", 1_000_000)
-    poses = compute_stable_poses(part.mesh, center_mass=[0.0, 0.0, 0.0])
+    poses = part_stable_poses(part)
     features = [builtin.default_feature,
                 *sorted(f for f in part.features if f != builtin.default_feature)]
     labels = [make_labels(part, [{"kind": "feature", "name": f} for f in features[:k]])

@@ -75,10 +75,10 @@ def drop_command(part, units, max_faces, n, seed, workers, height, tolerance, de
     check_arguments(n, seed, height, workers)  # before the slow steps
     loaded = open_part(part, units, max_faces)
 
-    from planner.owner.stable_poses import compute_stable_poses
+    from planner.owner.stable_poses import part_stable_poses
     from sim.body import prepare_part_body
 
-    poses = compute_stable_poses(loaded.mesh, center_mass=[0.0, 0.0, 0.0])
+    poses = part_stable_poses(loaded)
     start = time.perf_counter()
     body = prepare_part_body(loaded, cache_dir=cache_dir, density=density,
                              threshold=coacd_threshold)

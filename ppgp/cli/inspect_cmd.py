@@ -15,7 +15,7 @@ import numpy as np
 from planner.jsonio import dumps
 from planner.owner.labels import UNIT_NAMES, file_bounds
 from planner.owner.part import Part
-from planner.owner.stable_poses import compute_stable_poses
+from planner.owner.stable_poses import part_stable_poses
 from planner.owner.units import guess_units
 from ppgp.cli.options import PART_HELP, open_part, part_options
 from sim.body import DEFAULT_DENSITY
@@ -71,7 +71,7 @@ def inspect_document(part: Part, units_option: str = "auto",
         points = part.to_file_frame(part.mesh.vertices[np.unique(part.mesh.faces[faces])])
         features[name] = {"faces": len(faces),
                           "bbox_file": _box(points.min(axis=0), points.max(axis=0))}
-    poses = compute_stable_poses(part.mesh, center_mass=[0.0, 0.0, 0.0])
+    poses = part_stable_poses(part)
     kept = [pose for pose in poses if pose.probability >= MIN_PROB]
     return {
         "format": FORMAT,

@@ -48,7 +48,7 @@ from planner.owner.audit import audit_package
 from planner.owner.labels import Labels
 from planner.owner.masking import mask_part
 from planner.owner.part import Part, load_part
-from planner.owner.stable_poses import compute_stable_poses
+from planner.owner.stable_poses import part_stable_poses
 from planner.owner.upload import build_package
 from planner.package import UploadPackage, package_sha256, write_package
 from planner.roles import ROLE_PUBLIC
@@ -157,7 +157,7 @@ class _PartEvaluation:
         self.gripper, self.options = gripper, options
         self.store = StageStore(folder)
         self.part, self.labels = loaded
-        self.poses = compute_stable_poses(self.part.mesh, center_mass=[0.0, 0.0, 0.0])
+        self.poses = part_stable_poses(self.part)
         self.top_pose = 0
         self.lam = 1.0 / mesh_diameter(self.part.mesh.vertices)
         self.seconds: dict[str, dict[str, float]] = {}
