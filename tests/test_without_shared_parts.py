@@ -7,12 +7,17 @@ the parts."""
 
 from __future__ import annotations
 
+import ast
 import os
 import re
 import subprocess
 import sys
+from pathlib import Path
 
-from tests.conftest import REPO, REQUIRE_ENV
+from tests.conftest import MARKER, REPO, REQUIRE_ENV
+
+CORPUS = {"shared_path", "shared_row", "MANIFEST", "SHARED_NAMES", "SHARED_PARTS"}
+"""What a test module reads the real parts through (tests/conftest.py)."""
 
 # pure tests beside shared ones, and a parametrization over SHARED_NAMES (empty here)
 SELECTION = "tests/test_part_loading.py"
@@ -67,3 +72,33 @@ def test_required_parts_that_are_missing_fail_the_run(tmp_path):
     result = _pytest(tmp_path / "some", SELECTION, require=True)
     assert result.returncode != 0
     assert "lacks 1 of the files its MANIFEST.tsv lists (first: ghost.stl)" in result.stderr
+
+
+def _names(node: ast.AST) -> set[str]:
+    return {n.id for n in ast.walk(node) if isinstance(n, ast.Name)}
+
+
+def _unmarked(path: Path) -> list[str]:
+    """Tests of one module that read the real parts in their body, or through a fixture of
+    the module that does, without the marker (on the test or the module)."""
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    functions = [n for n in tree.body if isinstance(n, ast.FunctionDef)]
+    module_marked = any(isinstance(n, ast.Assign) and MARKER in ast.unparse(n.value)
+                        and "pytestmark" in _names(n) for n in tree.body)
+    reading = {f.name for f in functions
+               if CORPUS & set().union(*(_names(statement) for statement in f.body))}
+    found = []
+    for f in functions:
+        if not f.name.startswith("test") or module_marked:
+            continue
+        uses = f.name in reading or any(a.arg in reading for a in f.args.args)
+        if uses and not any(MARKER in ast.unparse(d) for d in f.decorator_list):
+            found.append(f"{path.name}:{f.lineno} {f.name}")
+    return found
+
+
+def test_every_test_that_reads_the_real_parts_is_marked():
+    """A static check (the subprocess runs above cover one module): a test reading the parts
+    unmarked would fail, not skip, in a checkout without them."""
+    unmarked = [t for path in sorted((REPO / "tests").glob("test_*.py")) for t in _unmarked(path)]
+    assert unmarked == [], f"add @pytest.mark.{MARKER} to: " + ", ".join(unmarked)
