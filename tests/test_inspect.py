@@ -61,6 +61,7 @@ def test_a_built_in_part_against_its_mesh():
 
 @pytest.mark.parametrize("name, units", [("gello_franka_l6", "mm"), ("tm_featuretype", "in"),
                                          ("koch_gripper_moving", "mm")])
+@pytest.mark.shared_parts
 def test_a_real_part_against_its_file(name, units):
     path = shared_path(name)
     raw = trimesh.load(str(path), force="mesh")  # merged vertices, the file's frame and units
@@ -101,6 +102,7 @@ def test_stable_poses_are_those_of_ppgp_poses(tmp_path):
     assert summary["top_probability"] == poses["poses"][0]["probability"]
 
 
+@pytest.mark.shared_parts
 def test_the_text_report_gives_the_numbers_to_write_a_box():
     path = shared_path("gello_franka_l6")
     raw = trimesh.load(str(path), force="mesh")

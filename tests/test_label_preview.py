@@ -117,6 +117,7 @@ def test_red_pixels_lie_on_the_private_face_and_cover_it(cube_file):
     assert not _red(hidden).any() and _grey(hidden).any()
 
 
+@pytest.mark.shared_parts
 def test_every_private_face_seen_shows_even_below_a_pixel():
     part = load_part(shared_path("gello_franka_l6"), units="mm")
     faces = np.arange(0, len(part.mesh.faces), 37)  # scattered single triangles

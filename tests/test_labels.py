@@ -478,6 +478,7 @@ def _bbox_in(message):
     return [np.array(c.split(), dtype=float) for c in corners[:2]]
 
 
+@pytest.mark.shared_parts
 def test_a_box_in_millimetres_on_a_metre_file_is_refused_with_the_bounding_box(tmp_path):
     path = shared_path("ariac_sensor")
     out = tmp_path / "labels.json"
@@ -498,6 +499,7 @@ def test_a_box_in_millimetres_on_a_metre_file_is_refused_with_the_bounding_box(t
     assert json.loads(out.read_text())["private_count"] > 0
 
 
+@pytest.mark.shared_parts
 def test_a_box_in_metres_on_a_millimetre_file_names_millimetres(tmp_path, shared_raw):
     box = [0.044, -0.011, -0.018, 0.07, 0.028, 0.018]
     centroids = shared_raw.triangles_center
@@ -511,6 +513,7 @@ def test_a_box_in_metres_on_a_millimetre_file_names_millimetres(tmp_path, shared
     assert np.allclose(upper, shared_raw.bounds[1], rtol=1e-5)
 
 
+@pytest.mark.shared_parts
 def test_an_empty_sphere_among_good_selectors_is_named_and_nothing_is_written(tmp_path):
     path = shared_path("tm_featuretype")  # inches
     raw = trimesh.load(str(path), force="mesh")

@@ -11,7 +11,7 @@ from planner.errors import PpgpError
 from planner.owner.mass import DEGENERATE_REL_TOL, cap_boundary, mass_properties
 from planner.owner.part import load_part
 from planner.owner.units import guess_units
-from tests.conftest import MANIFEST, SHARED_NAMES, shared_path, shared_row
+from tests.conftest import MANIFEST, SHARED_NAMES, shared_param, shared_path, shared_row
 from tests.helpers import assert_user_error, run_cli
 
 
@@ -233,7 +233,8 @@ BROKEN_FILES = {  # name -> (file name, bytes from tmp_path)
 }
 
 
-@pytest.mark.parametrize("case", sorted(BROKEN_FILES))
+@pytest.mark.parametrize("case", [shared_param(c) if c.startswith("real_") else c
+                                  for c in sorted(BROKEN_FILES)])
 def test_a_broken_file_is_not_a_readable_mesh_of_its_format(tmp_path, case):
     name, make = BROKEN_FILES[case]
     path = tmp_path / name
