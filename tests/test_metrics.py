@@ -1,126 +1,12 @@
-"""sim.evaluation.metrics on cases with hand-computed answers."""
+"""sim.evaluation.metrics on cases with hand-computed answers (Table I and its findings; the
+calibration statistics are tests/test_calibration.py)."""
 
 from __future__ import annotations
 
-import itertools
-
-import numpy as np
 import pytest
 
-from sim.evaluation.metrics import (
-    PAPER_TABLE1,
-    brier,
-    calibration,
-    findings,
-    method_summary,
-    reliability_bins,
-    roc_auc,
-    table1,
-)
+from sim.evaluation.metrics import PAPER_TABLE1, findings, method_summary, table1
 from tests.conftest import REPO
-
-
-def _pair_count_auc(scores, labels):
-    """AUC by brute force: over all (positive, negative) pairs, 1 if ordered, 1/2 if tied."""
-    pos = [s for s, y in zip(scores, labels) if y]
-    neg = [s for s, y in zip(scores, labels) if not y]
-    wins = sum(1.0 if p > n else 0.5 if p == n else 0.0 for p, n in itertools.product(pos, neg))
-    return wins / (len(pos) * len(neg))
-
-
-# ----------------------------------------------------------------------------- Brier
-
-
-def test_brier_of_known_vectors():
-    # (0.9-1)^2 + (0.2-0)^2 + (0.5-1)^2 + (1-0)^2 = 0.01 + 0.04 + 0.25 + 1 = 1.30, / 4
-    assert brier([0.9, 0.2, 0.5, 1.0], [1, 0, 1, 0]) == pytest.approx(0.325, abs=1e-15)
-    assert brier([1.0, 0.0], [True, False]) == 0.0
-    assert brier([0.0, 1.0], [True, False]) == 1.0
-    assert brier([], []) is None
-
-
-def test_brier_rejects_bad_input():
-    with pytest.raises(ValueError):
-        brier([1.2], [1])
-    with pytest.raises(ValueError):
-        brier([0.5, 0.5], [1])
-    with pytest.raises(ValueError):
-        brier([0.5], [2])
-
-
-# ----------------------------------------------------------------------------- ROC AUC
-
-
-def test_auc_perfectly_separated_and_reversed():
-    scores = [0.1, 0.2, 0.3, 0.7, 0.8]
-    assert roc_auc(scores, [0, 0, 0, 1, 1]) == 1.0
-    assert roc_auc(scores, [1, 1, 1, 0, 0]) == 0.0
-
-
-def test_auc_with_ties():
-    # pairs (pos, neg): (0.5, 0.1) 1, (0.5, 0.5) 1/2, (0.9, 0.1) 1, (0.9, 0.5) 1 -> 3.5 / 4
-    assert roc_auc([0.1, 0.5, 0.5, 0.9], [0, 1, 0, 1]) == 0.875
-    # every score equal: every pair ties
-    assert roc_auc([0.4] * 5, [1, 0, 1, 0, 0]) == 0.5
-
-
-def test_auc_one_class_is_none():
-    assert roc_auc([0.1, 0.9], [1, 1]) is None
-    assert roc_auc([0.1, 0.9], [False, False]) is None
-    assert roc_auc([], []) is None
-
-
-def test_auc_matches_the_pair_count_on_random_tied_data():
-    rng = np.random.default_rng(3)
-    for _ in range(20):
-        n = int(rng.integers(2, 40))
-        scores = rng.integers(0, 6, n) / 5.0  # many ties
-        labels = rng.random(n) < 0.4
-        if labels.all() or not labels.any():
-            continue
-        assert roc_auc(scores, labels) == pytest.approx(_pair_count_auc(scores, labels),
-                                                        abs=1e-12)
-
-
-# ----------------------------------------------------------------------------- bins
-
-
-def test_reliability_bins_of_known_data():
-    p_f = [0.0, 0.05, 0.1, 0.3, 0.35, 0.999, 1.0, 1.0]
-    success = [0, 1, 1, 1, 0, 1, 1, 0]
-    bins = reliability_bins(p_f, success)
-    assert len(bins) == 10
-    assert [(b["lo"], b["hi"]) for b in bins] == [(k / 10, (k + 1) / 10) for k in range(10)]
-    assert [b["count"] for b in bins] == [2, 1, 0, 2, 0, 0, 0, 0, 0, 3]
-    assert bins[0]["mean_p_f"] == pytest.approx(0.025) and bins[0]["success_rate"] == 0.5
-    assert bins[1]["mean_p_f"] == 0.1 and bins[1]["success_rate"] == 1.0  # 0.1 opens bin 1
-    assert bins[3]["mean_p_f"] == pytest.approx(0.325) and bins[3]["success_rate"] == 0.5
-    assert bins[9]["mean_p_f"] == pytest.approx(2.999 / 3)  # 1.0 is in the last, closed bin
-    assert bins[9]["success_rate"] == pytest.approx(2 / 3)
-    for empty in (bins[2], bins[4], bins[8]):
-        assert empty["mean_p_f"] is None and empty["success_rate"] is None
-
-
-def test_reliability_bins_other_counts_and_edges():
-    bins = reliability_bins([0.5, 0.25, 0.75], [1, 0, 1], bins=4)
-    assert [b["count"] for b in bins] == [0, 1, 1, 1]  # each edge value opens the upper bin
-    assert reliability_bins([], [], bins=3) == [
-        {"lo": lo, "hi": hi, "count": 0, "mean_p_f": None, "success_rate": None}
-        for lo, hi in ((0.0, 1 / 3), (1 / 3, 2 / 3), (2 / 3, 1.0))]
-    with pytest.raises(ValueError):
-        reliability_bins([0.5], [1], bins=0)
-
-
-def test_calibration_object():
-    doc = calibration([0.9, 0.2, 0.5, 1.0], [True, False, True, False])
-    assert list(doc) == ["trials", "positives", "brier", "roc_auc", "bins"]
-    assert doc["trials"] == 4 and doc["positives"] == 2
-    assert doc["brier"] == pytest.approx(0.325)
-    assert doc["roc_auc"] == pytest.approx(_pair_count_auc([0.9, 0.2, 0.5, 1.0], [1, 0, 1, 0]))
-    assert sum(b["count"] for b in doc["bins"]) == 4
-    empty = calibration([], [])
-    assert empty["brier"] is None and empty["roc_auc"] is None and empty["trials"] == 0
-
 
 # ----------------------------------------------------------------------------- Table I
 

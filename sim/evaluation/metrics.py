@@ -1,7 +1,9 @@
 """Metrics of the evaluation (paper Section VI): calibration of P_F, Table I and its findings.
 
 Pure functions on numbers the campaign has already measured (they import no geometry or
-physics). Coverage itself is :mod:`planner.coverage`; the trial counts come from
+physics). The calibration statistics (``calibration``, Brier, ROC AUC, reliability bins, with
+intervals and ceilings) are :mod:`sim.evaluation.calibration`, ``calibration`` re-exported
+here. Coverage itself is :mod:`planner.coverage`; the trial counts come from
 :func:`sim.simulate.summary_of`; the audit from :func:`planner.owner.audit.audit_package`. The
 objects returned are the ``calibration``, ``per_part[i].methods[METHOD]``, ``table1`` and
 ``paper_table1`` objects of ``metrics.json`` (``ppgp.metrics/1``, `/work/notes/metrics_schema.md`
@@ -17,6 +19,9 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
+# the calibration object lives in sim.evaluation.calibration; re-exported for evaluate
+from sim.evaluation.calibration import calibration  # noqa: F401
+
 PAPER_TABLE1 = {
     "delete": {"mean_coverage": 0.79, "pct_collision_true": 6.9, "similarity": 1.05},
     "bbox": {"mean_coverage": 0.70, "pct_collision_true": 0.0, "similarity": 2.60},
@@ -29,112 +34,6 @@ value, only in order)."""
 
 DISTORTION_KEYS = ("chamfer_mm", "hausdorff_mm", "volume_ratio")
 """The audit's distortion fields (planner.owner.audit) copied into ``distortion``."""
-
-BINS = 10
-
-
-# ----------------------------------------------------------------------------- calibration
-
-
-def _labels(labels, count: int) -> np.ndarray:
-    """``labels`` (bool or 0/1) as a (count,) bool array; ValueError otherwise."""
-    y = np.asarray(labels).reshape(-1)
-    if y.dtype != bool:
-        if y.size and not np.isin(y, (0, 1)).all():
-            raise ValueError("success labels must be booleans or 0/1")
-        y = y.astype(bool)
-    if len(y) != count:
-        raise ValueError(f"{count} scores but {len(y)} success labels")
-    return y
-
-
-def _scores_labels(p_f, success) -> tuple[np.ndarray, np.ndarray]:
-    """``p_f`` as (N,) float64 in [0, 1] and ``success`` as (N,) bool; ValueError otherwise."""
-    p = np.asarray(p_f, dtype=np.float64).reshape(-1)
-    if not np.isfinite(p).all() or ((p < 0) | (p > 1)).any():
-        raise ValueError("p_f must be finite probabilities in [0, 1]")
-    return p, _labels(success, len(p))
-
-
-def brier(p_f, success) -> float | None:
-    """Brier score ``mean((p_f - success)^2)`` in [0, 1] (0 is perfect), None for no trials.
-
-    ``p_f``: (N,) predicted probabilities of success in [0, 1]; ``success``: (N,) bool or 0/1,
-    the simulated outcomes (lifted or not).
-    """
-    p, y = _scores_labels(p_f, success)
-    if len(p) == 0:
-        return None
-    return float(np.mean((p - y) ** 2))
-
-
-def _average_ranks(values: np.ndarray) -> np.ndarray:
-    """Ranks 1..N of (N,) ``values``, tied values sharing the mean of their ranks."""
-    order = np.argsort(values, kind="stable")
-    ordered = values[order]
-    starts = np.flatnonzero(np.r_[True, ordered[1:] != ordered[:-1]])
-    ends = np.r_[starts[1:], len(values)]  # exclusive
-    group_rank = (starts + 1 + ends) / 2.0  # mean of ranks starts+1 .. ends
-    ranks = np.empty(len(values))
-    ranks[order] = np.repeat(group_rank, ends - starts)
-    return ranks
-
-
-def roc_auc(scores, labels) -> float | None:
-    """Area under the ROC curve in [0, 1]: P(score of a positive > score of a negative), ties 1/2.
-
-    ``scores``: (N,) finite floats (here P_F, any monotone score works); ``labels``: (N,) bool or
-    0/1. Computed by the Mann-Whitney U statistic with average ranks for ties,
-    ``(R_pos - n_pos (n_pos + 1) / 2) / (n_pos n_neg)``, exactly the pair count
-    ``(#{s_pos > s_neg} + 0.5 #{s_pos == s_neg}) / (n_pos n_neg)``. None when a class is absent
-    (the area is undefined). 0.5 is chance; below 0.5 the score ranks failures higher.
-    """
-    s = np.asarray(scores, dtype=np.float64).reshape(-1)
-    if not np.isfinite(s).all():
-        raise ValueError("scores must be finite")
-    y = _labels(labels, len(s))
-    positives = int(y.sum())
-    negatives = len(y) - positives
-    if positives == 0 or negatives == 0:
-        return None
-    rank_sum = float(_average_ranks(s)[y].sum())
-    return (rank_sum - positives * (positives + 1) / 2.0) / (positives * negatives)
-
-
-def reliability_bins(p_f, success, bins: int = BINS) -> list[dict]:
-    """The reliability diagram: trials grouped by P_F into ``bins`` equal bins on [0, 1].
-
-    ``p_f``: (N,) in [0, 1]; ``success``: (N,) bool or 0/1. Bin k is ``[k / bins, (k + 1) /
-    bins)``, the last one closed (``p_f == 1.0`` falls in it; ``0.0`` in the first). Returns
-    ``bins`` dicts in order, ``{"lo", "hi", "count", "mean_p_f", "success_rate"}``, with
-    ``mean_p_f`` (mean P_F of the bin's trials) and ``success_rate`` (their fraction lifted)
-    None for an empty bin. A calibrated P_F has ``success_rate`` close to ``mean_p_f``.
-    """
-    if isinstance(bins, bool) or not isinstance(bins, (int, np.integer)) or bins < 1:
-        raise ValueError(f"bins must be a positive integer, got {bins!r}")
-    p, y = _scores_labels(p_f, success)
-    edges = np.arange(bins + 1) / bins  # correctly rounded: 0.3, not 0.30000000000000004
-    index = np.minimum(np.searchsorted(edges, p, side="right") - 1, bins - 1)
-    count = np.bincount(index, minlength=bins)
-    p_sum = np.bincount(index, weights=p, minlength=bins)
-    y_sum = np.bincount(index, weights=y.astype(np.float64), minlength=bins)
-    return [{"lo": float(edges[k]), "hi": float(edges[k + 1]), "count": int(count[k]),
-             "mean_p_f": float(p_sum[k] / count[k]) if count[k] else None,
-             "success_rate": float(y_sum[k] / count[k]) if count[k] else None}
-            for k in range(bins)]
-
-
-def calibration(p_f, success, bins: int = BINS) -> dict:
-    """The ``calibration`` object of metrics.json: does P_F predict simulated lift success?
-
-    ``p_f``: (N,) planned robustness of every simulated trial (all methods pooled);
-    ``success``: (N,) bool, the trial lifted the part. Returns ``{"trials", "positives"
-    (successes), "brier", "roc_auc", "bins"}`` (:func:`brier`, :func:`roc_auc`,
-    :func:`reliability_bins`).
-    """
-    p, y = _scores_labels(p_f, success)
-    return {"trials": len(p), "positives": int(y.sum()), "brier": brier(p, y),
-            "roc_auc": roc_auc(p, y), "bins": reliability_bins(p, y, bins)}
 
 
 # ----------------------------------------------------------------------------- Table I
