@@ -24,33 +24,40 @@ The statistics of :func:`calibration_report`:
   part, as many grasps as the part has, uniformly with replacement, and takes every trial of each
   drawn grasp (a grasp drawn twice counts twice), so trials of one grasp, which share their
   score and much of their fate, move together. The interval is the 2.5 and 97.5 percentiles of
-  the statistic over the resamples where it is defined. Computed with integer weights per
-  grasp (a resample is a multiplicity per grasp): every statistic is a weighted sum over score
-  levels, numpy over a block of resamples at once, no Python loop over resamples.
+  the statistic over the resamples where it is defined. A resample is an integer multiplicity
+  per grasp, and every statistic a weighted sum over cells (distinct (grasp, score) pairs,
+  one per grasp for P_F), numpy over blocks of resamples: 1000 resamples of 5000 trials on
+  1000 grasps take about 0.5 s of CPU, linear in grasps (and in cells, for a per-trial score).
 - **Ceiling** ``mean, lo, hi``: what a perfect predictor would reach on this set: outcomes drawn
   Bernoulli(score) for the same trials (same grasps, same number of trials per grasp), many
-  times; the mean and the 2.5 / 97.5 percentiles of each statistic over the draws.
+  times; the mean and the 2.5 / 97.5 percentiles of each statistic over the draws (1000 draws
+  cost about as much as 1000 resamples).
 
 Undefined values are None (null in JSON): an AUC with one class absent, a Spearman with a
 constant side, an interval with no defined resample. Everything random comes from the
 ``numpy.random.Generator`` passed in: the same generator state gives the same numbers.
 
-:func:`wilson_interval` is the one Wilson score interval of the project (trial rows use it for
-per-grasp rates); :func:`stratified_selection` picks a calibration set from a plan.
+:func:`stratified_selection` picks a calibration set from a plan. The Wilson interval is
+:func:`sim.stats.wilson_interval`.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+
 import numpy as np
 from scipy.stats import rankdata
 
+from sim.stats import Z95, wilson_interval
+
+__all__ = ["BINS", "DRAWS", "LEVEL", "RESAMPLES", "bin_index", "brier", "calibration",
+           "calibration_report", "reliability_bins", "roc_auc", "stratified_selection"]
+
 BINS = 10
-Z95 = 1.959964  # the standard normal's 97.5 % quantile: two-sided 95 %
 RESAMPLES = 1000
 DRAWS = 1000
 LEVEL = 0.95
-_BLOCK = 128  # resamples or draws computed at once: bounds memory to _BLOCK x trials floats;
+_BLOCK = 128  # resamples or draws computed at once: memory is a few _BLOCK x trials arrays;
 # fixed (not sized from the data), so the stream of random numbers drawn never depends on it
 
 
@@ -110,33 +117,6 @@ def bin_index(values, edges) -> np.ndarray:
     if ((v < e[0]) | (v > e[-1])).any():
         raise ValueError(f"values must lie in [{e[0]:g}, {e[-1]:g}], the range of the bins")
     return np.minimum(np.searchsorted(e, v, side="right") - 1, len(e) - 2)
-
-
-# ----------------------------------------------------------------------------- Wilson
-
-
-def wilson_interval(successes, trials, z: float = Z95) -> tuple[np.ndarray, np.ndarray]:
-    """The Wilson score interval of a binomial rate: ``(lo, hi)`` float arrays, broadcast shape.
-
-    successes, trials : counts, array-like of the same (broadcastable) shape, 0 <= k <= n
-    z : the normal quantile (1.959964 for 95 %)
-
-    ``(p + z^2/2n -+ z sqrt(p(1-p)/n + z^2/4n^2)) / (1 + z^2/n)`` with ``p = k/n``; lo is 0 at
-    k = 0 and hi 1 at k = n exactly; NaN where ``trials`` is 0 (no rate to bound).
-    """
-    k, n = np.broadcast_arrays(np.asarray(successes, dtype=np.float64),
-                               np.asarray(trials, dtype=np.float64))
-    if not (np.isfinite(k).all() and np.isfinite(n).all()) or ((k < 0) | (k > n)).any():
-        raise ValueError("wilson_interval needs counts with 0 <= successes <= trials")
-    with np.errstate(invalid="ignore", divide="ignore"):
-        p = k / n
-        z2n = z * z / n
-        centre = (p + z2n / 2) / (1 + z2n)
-        half = z / (1 + z2n) * np.sqrt(p * (1 - p) / n + z2n / (4 * n))
-    lo = np.where(k == 0, 0.0, np.clip(centre - half, 0.0, 1.0))
-    hi = np.where(k == n, 1.0, np.clip(centre + half, 0.0, 1.0))
-    empty = n == 0
-    return np.where(empty, np.nan, lo), np.where(empty, np.nan, hi)
 
 
 # ----------------------------------------------------------------------------- single numbers
@@ -221,7 +201,7 @@ def calibration(p_f, success, bins=BINS) -> dict:
 
 
 def _codes(values, count: int, name: str) -> tuple[list, np.ndarray]:
-    """Distinct labels of (count,) ``values`` (sorted, as plain Python values) and each row's code."""
+    """The sorted distinct labels of (count,) ``values`` (plain Python values), each row's code."""
     a = np.asarray(values)
     if a.ndim != 1 or len(a) != count:
         raise ValueError(f"{name} must be one label per trial ({count}), got shape {a.shape}")
@@ -237,9 +217,13 @@ class _Sums:
     def __init__(self, index: np.ndarray, size: int):
         self.index, self.size = index, size
         self._flat: dict[int, np.ndarray] = {}
+        # one grasp a cell (a score per grasp, as P_F): cells are the grasps, in order
+        self._identity = size == len(index) and bool((index == np.arange(size)).all())
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         """(b, size): ``x`` (b, m) summed by the index."""
+        if self._identity:
+            return x
         rows = x.shape[0]
         flat = self._flat.get(rows)
         if flat is None:
@@ -589,8 +573,3 @@ def stratified_selection(grasp_ids, p_f, per_bin: int, rng: np.random.Generator,
             members = rng.choice(members, size=per_bin, replace=False)
         chosen[members] = True
     return ids[chosen].tolist()
-
-
-__all__ = ["BINS", "DRAWS", "LEVEL", "RESAMPLES", "Z95", "bin_index", "brier", "calibration",
-           "calibration_report", "reliability_bins", "roc_auc", "stratified_selection",
-           "wilson_interval"]
