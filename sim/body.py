@@ -83,6 +83,10 @@ _log = logging.getLogger(__name__)
 DEFAULT_MU = 0.5
 """Effective part friction coefficient (Dex-Net's mean, DESIGN.md)."""
 
+DEFAULT_TUG_K = 2.0
+"""The success test's tug force in weights of the part (GraspDataGen's k in k m g;
+:class:`sim.trial.TrialSettings` ``tug_k``)."""
+
 CACHE_ENV = "PPGP_CACHE"
 
 LOAD_FLAGS = ("URDF_USE_INERTIA_FROM_FILE", "URDF_IGNORE_VISUAL_SHAPES")

@@ -62,13 +62,24 @@ from grippers.errors import GripperError
 from planner.errors import PpgpError
 from planner.jsonio import dumps, loads_strict
 from planner.service.plan import Plan
-from planner.validate import check_real, is_int as _is_int, is_real as _is_number, pool_size
-from sim.body import DEFAULT_DENSITY, DEFAULT_THRESHOLD
+from planner.validate import (
+    check_int,
+    check_real,
+    is_int as _is_int,
+    is_real as _is_number,
+    pool_size,
+)
+from sim.body import DEFAULT_DENSITY, DEFAULT_MU, DEFAULT_THRESHOLD, DEFAULT_TUG_K
+from sim.perturbation import noise_settings
 from sim.threads import THREAD_VARIABLES, single_threaded_children
 from sim.trial_log import FORMAT, OUTCOMES, TrialLog
 from sim.true_collision import TrueCollision
 
 GRASPS_FORMAT = "ppgp.grasps/1"
+MAX_REPEATS = 10000
+"""Most trials per grasp a run takes (--repeats)."""
+MAX_TUG_K = 1000.0
+"""Largest tug force a run takes, in weights of the part (--tug-k)."""
 COLLISION_OUTCOMES = ("approach_collision_part", "approach_collision_table")
 
 MAX_GRASPS_BYTES = 1 << 30
@@ -93,7 +104,9 @@ class GraspsFile:
     sha256 : str, of the file's bytes; part_sha256 : str, the part it was planned
     for; method : str, the masking method; gripper : ParallelJawGripper and gripper_dict, its
     JSON form as in the file; backoff, clearance : float (m), the plan's collision parameters;
-    poses : tuple of dict ``{pose_id: int, T_table_part: (4, 4) float, grasps: list of the
+    robustness : dict or None, the plan's ``parameters.robustness`` (P_F's noise model: ``mu``
+    and the ``sigma_*`` of :class:`planner.service.robustness.RobustnessParams`), None if the
+    file records none; poses : tuple of dict ``{pose_id: int, T_table_part: (4, 4) float, grasps: list of the
     file's grasp dicts}`` in file order.
     """
 
@@ -105,6 +118,7 @@ class GraspsFile:
     gripper_dict: dict
     backoff: float
     clearance: float
+    robustness: dict | None
     poses: tuple
 
 
@@ -193,6 +207,7 @@ def read_grasps(source: str | os.PathLike | Mapping | Plan) -> GraspsFile:
         value = parameters.get(name)
         if not _is_number(value) or not 0.0 <= value <= 1.0:
             fail(f"'parameters.{name}' must be a distance in [0, 1] m (got {_show(value)})")
+    robustness = _robustness(parameters.get("robustness"), fail)
     poses = document.get("poses")
     if not isinstance(poses, list) or not poses:
         fail("'poses' must be a non-empty list")
@@ -246,8 +261,26 @@ def read_grasps(source: str | os.PathLike | Mapping | Plan) -> GraspsFile:
         gripper_dict=gripper_dict,
         backoff=float(parameters["backoff"]),
         clearance=float(parameters["clearance"]),
+        robustness=robustness,
         poses=tuple(checked),
     )
+
+
+_ROBUSTNESS_NUMBERS = ("mu", "sigma_object_translation", "sigma_object_rotation",
+                       "sigma_gripper_translation", "sigma_gripper_rotation", "sigma_mu")
+
+
+def _robustness(value: Any, fail) -> dict | None:
+    """The plan's noise model (``parameters.robustness``) as floats, None if absent."""
+    if value is None:
+        return None
+    if not isinstance(value, dict):
+        fail("'parameters.robustness' must be an object (the plan's noise model)")
+    for name in _ROBUSTNESS_NUMBERS:
+        if not _is_number(value.get(name)) or value[name] < 0:
+            fail(f"'parameters.robustness.{name}' must be a finite number >= 0 "
+                 f"(got {_show(value.get(name))})")
+    return {name: float(value[name]) for name in _ROBUSTNESS_NUMBERS}
 
 
 def _file_bytes(path: Path) -> bytes:
@@ -284,45 +317,52 @@ def check_part(grasps: GraspsFile, part) -> None:
 # ------------------------------------------------------------------------------- the tasks
 
 
-def trial_seed(seed: int, pose_id: int, grasp_id: int) -> int:
-    """The seed of trial (pose_id, grasp_id) of a run with ``--seed seed``: uint32, as int."""
-    return int(np.random.SeedSequence([seed, pose_id, grasp_id]).generate_state(1)[0])
+def trial_seed(seed: int, pose_id: int, grasp_id: int, repeat: int = 0) -> int:
+    """The seed of trial (pose_id, grasp_id, repeat) of a run with ``--seed seed``: uint32, as
+    int, ``SeedSequence([seed, pose_id, grasp_id, repeat]).generate_state(1)[0]``. SeedSequence
+    pads its entropy with zeros, so repeat 0 has the seed a trial had before repeats existed
+    (``SeedSequence([seed, pose_id, grasp_id])``)."""
+    return int(np.random.SeedSequence([seed, pose_id, grasp_id, repeat]).generate_state(1)[0])
 
 
 @dataclass(frozen=True)
 class TrialTask:
     """One trial to run: small and picklable.
 
-    pose_id, grasp_id : int; p_f : float; seed : int (:func:`trial_seed`);
+    pose_id, grasp_id, repeat : int; p_f : float; seed : int (:func:`trial_seed`);
     T_table_part : (4, 4) float, the planned stable pose; grasp : dict, the grasp as in
     grasps.json (``T_part_gripper``, ``width``, ``contacts``, ...)
     """
 
     pose_id: int
     grasp_id: int
+    repeat: int
     p_f: float
     seed: int
     T_table_part: np.ndarray = field(repr=False)
     grasp: dict = field(repr=False)
 
     @property
-    def key(self) -> tuple[int, int]:
-        return (self.pose_id, self.grasp_id)
+    def key(self) -> tuple[int, int, int]:
+        return (self.pose_id, self.grasp_id, self.repeat)
 
 
 def select_tasks(grasps: GraspsFile, max_grasps: int | None = None,
-                 seed: int = 0) -> list[TrialTask]:
-    """Per pose, the ``max_grasps`` grasps of highest P_F (all if None), in pose and rank order."""
+                 seed: int = 0, repeats: int = 1) -> list[TrialTask]:
+    """Per pose, the ``max_grasps`` grasps of highest P_F (all if None), in pose and rank order,
+    each ``repeats`` times (repeat 0, 1, ..., each with its own seed)."""
     if max_grasps is not None and (not _is_int(max_grasps) or max_grasps < 1):
         raise PpgpError(f"--max-grasps {max_grasps!r}: must be an integer >= 1")
     _check_seed(seed)
+    check_int(repeats, "--repeats", "the trials per grasp", 1, MAX_REPEATS, hint="e.g. 5")
     tasks = []
     for pose in grasps.poses:
         ranked = sorted(pose["grasps"], key=lambda g: -g["p_f"])  # stable: ties keep file order
         for grasp in ranked[:max_grasps]:
-            tasks.append(TrialTask(pose["pose_id"], grasp["id"], float(grasp["p_f"]),
-                                   trial_seed(seed, pose["pose_id"], grasp["id"]),
-                                   pose["T_table_part"], grasp))
+            for repeat in range(repeats):
+                tasks.append(TrialTask(pose["pose_id"], grasp["id"], repeat, float(grasp["p_f"]),
+                                       trial_seed(seed, pose["pose_id"], grasp["id"], repeat),
+                                       pose["T_table_part"], grasp))
     return tasks
 
 
@@ -333,17 +373,19 @@ def _check_seed(seed) -> None:
 
 def true_collision_flags(part, grasps: GraspsFile,
                          tasks: Iterable[TrialTask]) -> dict[tuple[int, int], bool]:
-    """``collides_true_part`` of each task, checked per pose in one vectorised call."""
+    """``collides_true_part`` of each task's planned (unperturbed) grasp, by
+    ``(pose_id, grasp_id)``, checked per pose in one vectorised call."""
     checker = TrueCollision.for_part(part, grasps.gripper, grasps.backoff, grasps.clearance)
-    by_pose: dict[int, list[TrialTask]] = {}
+    by_pose: dict[int, dict[int, dict]] = {}
     for task in tasks:
-        by_pose.setdefault(task.pose_id, []).append(task)
+        by_pose.setdefault(task.pose_id, {})[task.grasp_id] = task.grasp
     flags = {}
-    for pose_tasks in by_pose.values():
-        frames = np.array([t.grasp["T_part_gripper"] for t in pose_tasks], dtype=float)
-        widths = np.array([t.grasp["width"] for t in pose_tasks], dtype=float)
+    for pose_id, pose_grasps in by_pose.items():
+        frames = np.array([g["T_part_gripper"] for g in pose_grasps.values()], dtype=float)
+        widths = np.array([g["width"] for g in pose_grasps.values()], dtype=float)
         collides = checker.collides(frames, widths)
-        flags.update({t.key: bool(c) for t, c in zip(pose_tasks, collides)})
+        flags.update({(pose_id, grasp_id): bool(c)
+                      for grasp_id, c in zip(pose_grasps, collides)})
     return flags
 
 
@@ -356,7 +398,8 @@ class Physics:
 
     prepare_part_body : (part, cache_dir=, density=, threshold=) -> PartBody (small,
         picklable; ``threshold`` is the coacd concavity threshold)
-    settings : (shake=, approach_distance=, clearance=) -> TrialSettings; the approach
+    settings : (shake=, approach_distance=, clearance=, tug_k=, mu=, and the five noise
+        sigmas of :data:`sim.perturbation.NOISE_SIGMAS`) -> TrialSettings; the approach
         distance and jaw clearance are the plan's ``backoff`` and ``clearance``
     settle_pose : (body, T_table_part, settings) -> settled pose (small, picklable)
     run_trial : (body, gripper, pose_id, T_table_part, grasp, settings, seed, settled=)
@@ -438,7 +481,7 @@ def _run_in_pool(todo, workers: int, args: tuple,
                 fill()
         except BrokenProcessPool:
             lost = sorted(t.key for t in pending.values())
-            shown = ", ".join(f"(pose {p}, grasp {g})" for p, g in lost[:4])
+            shown = ", ".join(f"(pose {p}, grasp {g}, repeat {r})" for p, g, r in lost[:4])
             raise WorkerCrashed(
                 "a simulation worker process died abruptly while running one of the trials "
                 f"{shown}{' ...' if len(lost) > 4 else ''}") from None
@@ -454,7 +497,7 @@ def make_row(part, grasps: GraspsFile, task: TrialTask, collides: bool, result: 
     """The trial log row of one trial (keys: :mod:`sim.trial_log`).
 
     result : the physics trial's dict (must have a valid ``outcome``); run : ``run_seed``,
-    ``shake``, ``density``, ``coacd_threshold``.
+    ``shake``, ``density``, ``coacd_threshold``, ``noise``, ``repeats``, ``tug_k``.
     """
     if not isinstance(result, dict) or result.get("outcome") not in OUTCOMES:
         outcome = result.get("outcome") if isinstance(result, dict) else result
@@ -468,6 +511,7 @@ def make_row(part, grasps: GraspsFile, task: TrialTask, collides: bool, result: 
         "method": grasps.method,
         "pose_id": task.pose_id,
         "grasp_id": task.grasp_id,
+        "repeat": task.repeat,
         "p_f": task.p_f,
         "outcome": result["outcome"],
         "collides_true_part": bool(collides),
@@ -514,7 +558,9 @@ def simulate(part, grasps: GraspsFile | Plan | Mapping | str | os.PathLike,
              density: float = DEFAULT_DENSITY, physics: Physics | None = None,
              progress: Callable[[int, int], None] | None = None,
              say: Callable[[str], None] | None = None,
-             coacd_threshold: float = DEFAULT_THRESHOLD) -> SimulationRun:
+             coacd_threshold: float = DEFAULT_THRESHOLD, noise: str = "none",
+             noise_scale: float | None = None, sigmas: Mapping | None = None,
+             repeats: int = 1, tug_k: float = DEFAULT_TUG_K) -> SimulationRun:
     """Simulate the grasps of ``grasps`` on the TRUE ``part``, appending rows to ``output``.
 
     part : planner.owner.part.Part, the true part (its sha256 must be the grasps file's)
@@ -531,6 +577,18 @@ def simulate(part, grasps: GraspsFile | Plan | Mapping | str | os.PathLike,
     coacd_threshold : the part body's coacd concavity threshold in (0, 1]
         (:data:`sim.body.DEFAULT_THRESHOLD`); recorded in every row and part of the run's
         identity, like ``density``
+    noise : ``"none"`` (each trial executes the planned grasp exactly) or ``"plan"`` (under
+        the noise model grasps.json records, ``parameters.robustness``: gripper pose, friction,
+        and the resting part's in-plane pose; :mod:`sim.perturbation`)
+    noise_scale : float >= 0 multiplying the plan's sigmas (only with ``"plan"``; None: 1)
+    sigmas : optional explicit sigmas replacing the mode's (keys of
+        :data:`sim.perturbation.NOISE_SIGMAS`, values in m, rad, or 1 for ``mu_sigma``)
+    repeats : int >= 1, trials per grasp, each with its own seed and perturbation
+    tug_k : float >= 0, the tug force in part weights after the hold (0: no tugs)
+
+    The run's identity (a resumed log must share it) is the part, the grasps file, ``seed``,
+    ``shake``, ``density``, ``coacd_threshold``, the resolved noise (``noise`` in every row:
+    the five sigmas and the mean friction), ``repeats`` and ``tug_k``.
 
     With ``workers > 1`` the pool uses the spawn start method, which imports the caller's
     main module again in each worker: a script calling this must do so under
@@ -547,10 +605,15 @@ def simulate(part, grasps: GraspsFile | Plan | Mapping | str | os.PathLike,
                hint=f"e.g. {DEFAULT_DENSITY:g}")
     check_real(coacd_threshold, "--coacd-threshold", "the coacd threshold", 0.0, 1.0,
                low_open=True, hint=f"e.g. {DEFAULT_THRESHOLD:g}")
+    check_real(tug_k, "--tug-k", "the tug force in weights of the part", 0.0, MAX_TUG_K,
+               hint="0 for no tugs, e.g. 2")
+    noise_fields = noise_settings(noise, grasps.robustness, DEFAULT_MU, noise_scale,
+                                  dict(sigmas or {}))
     check_part(grasps, part)
-    tasks = select_tasks(grasps, max_grasps, seed)
+    tasks = select_tasks(grasps, max_grasps, seed, repeats)
     run = {"run_seed": seed, "shake": bool(shake), "density": float(density),
-           "coacd_threshold": float(coacd_threshold)}
+           "coacd_threshold": float(coacd_threshold), "noise": noise_fields,
+           "repeats": int(repeats), "tug_k": float(tug_k)}
     identity = {"part_sha256": part.sha256, "grasps_sha256": grasps.sha256, **run}
     with TrialLog(output, identity, say=say) as log:
         todo = [t for t in tasks if t.key not in log.keys]
@@ -566,7 +629,8 @@ def simulate(part, grasps: GraspsFile | Plan | Mapping | str | os.PathLike,
             body = physics.prepare_part_body(part, cache_dir=cache_dir, density=float(density),
                                              threshold=float(coacd_threshold))
             settings = physics.settings(shake=bool(shake), approach_distance=grasps.backoff,
-                                        clearance=grasps.clearance)
+                                        clearance=grasps.clearance, tug_k=float(tug_k),
+                                        **noise_fields)
             settled = {pose_id: _settle_or_none(physics, body, T_table_part, settings)
                        for pose_id, T_table_part in
                        {t.pose_id: t.T_table_part for t in todo}.items()}
@@ -578,7 +642,7 @@ def simulate(part, grasps: GraspsFile | Plan | Mapping | str | os.PathLike,
             else:
                 results = _run_in_pool(todo, workers, args, settled)
             for task, result in results:
-                log.append(make_row(part, grasps, task, flags[task.key], result, run))
+                log.append(make_row(part, grasps, task, flags[task.key[:2]], result, run))
                 if progress:
                     progress(1, len(todo))
         return SimulationRun(Path(output), list(log.rows), len(tasks), resumed, len(todo),
@@ -611,3 +675,39 @@ def summarize(rows: Iterable[dict]) -> list[dict]:
     for row in rows:
         by_pose.setdefault(row["pose_id"], []).append(row)
     return [{"pose_id": pose_id, **summary_of(by_pose[pose_id])} for pose_id in sorted(by_pose)]
+
+
+def wilson_interval(successes: int, trials: int, z: float = 1.959963984540054) -> tuple:
+    """Wilson score interval of a success rate: ``(low, high)`` for ``successes`` of
+    ``trials`` (z 1.96: 95 %); ``(0.0, 1.0)`` for no trials.
+
+    ``(p + z^2/2n -+ z sqrt(p(1-p)/n + z^2/4n^2)) / (1 + z^2/n)`` with ``p = successes / n``:
+    unlike the normal interval it stays inside [0, 1] and is not empty at 0 or n successes.
+    """
+    if not (_is_int(trials) and _is_int(successes) and 0 <= successes <= trials):
+        raise ValueError(f"need 0 <= successes <= trials, got {successes!r} of {trials!r}")
+    if trials == 0:
+        return (0.0, 1.0)
+    n, p, z2 = float(trials), successes / trials, z * z
+    centre = p + z2 / (2.0 * n)
+    half = z * math.sqrt(p * (1.0 - p) / n + z2 / (4.0 * n * n))
+    scale = 1.0 + z2 / n
+    return (max(0.0, (centre - half) / scale), min(1.0, (centre + half) / scale))
+
+
+def grasp_rates(rows: Iterable[dict]) -> list[dict]:
+    """Per grasp, in (pose_id, grasp_id) order: ``pose_id``, ``grasp_id``, ``p_f``, ``trials``
+    (its rows but ``sim_error``), ``successes``, ``rate`` (successes / trials, None if no
+    trials) and ``low``, ``high``: the Wilson 95 % interval (:func:`wilson_interval`)."""
+    by_grasp: dict[tuple[int, int], list[dict]] = {}
+    for row in rows:
+        by_grasp.setdefault((row["pose_id"], row["grasp_id"]), []).append(row)
+    rates = []
+    for (pose_id, grasp_id), grasp_rows in sorted(by_grasp.items()):
+        counted = [r for r in grasp_rows if r["outcome"] != "sim_error"]
+        k = sum(r["outcome"] == "success" for r in counted)
+        low, high = wilson_interval(k, len(counted))
+        rates.append({"pose_id": pose_id, "grasp_id": grasp_id, "p_f": grasp_rows[0]["p_f"],
+                      "trials": len(counted), "successes": k,
+                      "rate": k / len(counted) if counted else None, "low": low, "high": high})
+    return rates

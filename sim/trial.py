@@ -100,9 +100,8 @@ import numpy as np
 
 from grippers import ParallelJawGripper
 from planner.errors import PpgpError
-from planner.rotations import rotation_matrix
 from planner.validate import check_bool, check_int, check_real
-from sim.body import DEFAULT_MU, PartBody, matrix_to_quaternion
+from sim.body import DEFAULT_MU, DEFAULT_TUG_K, PartBody, matrix_to_quaternion
 from sim.gripper_body import (
     DEFAULT_FLIGHT_SPEED,
     DEFAULT_GEAR_FORCE,
@@ -111,7 +110,11 @@ from sim.gripper_body import (
     drive_mass,
     gripper_urdf_path,
 )
+from sim.perturbation import Perturbation, draw
 from sim.world import World, process_world
+
+TUG_DIRECTIONS = 5
+"""Tugs per trial: +z, then tilted toward +x, -x, +y, -y (:func:`tug_directions`)."""
 
 @dataclass(frozen=True)
 class TrialSettings:
@@ -146,9 +149,17 @@ class TrialSettings:
     Gripper drive: ``palm_force`` 300 N, ``gear_force`` 1000 N, ``flight_speed`` 5 m/s
     (sets the fingers' drive mass, :func:`sim.gripper_body.drive_mass`).
 
-    Perturbation (drawn from the trial's seed): ``gripper_translation_sigma`` m and
-    ``gripper_rotation_sigma`` rad, Gaussian noise on ``T_part_gripper``; 0 by default (the
-    nominal grasp; the seed then changes nothing).
+    Execution noise (:mod:`sim.perturbation`, drawn from the trial's seed):
+    ``gripper_translation_sigma`` m and ``gripper_rotation_sigma`` rad on ``T_part_gripper``,
+    ``object_translation_sigma`` m (table x and y) and ``object_rotation_sigma`` rad (about the
+    table normal) on the resting part, ``mu_sigma`` on the part's friction ``mu``; all 0 by
+    default (the nominal grasp; the seed then changes nothing).
+
+    Tug test (after the hold, and the shake if on): ``tug_k`` (2) times the part's weight
+    pulls its centre of mass for ``tug_time`` 0.5 s in each of five world directions, +z and
+    ``tug_angle`` 30 degrees off +z toward +x, -x, +y and -y, the gripper holding still; a part
+    whose centre of mass moved more than ``slip_limit`` 0.005 m in the gripper frame from the
+    end of the lift to the end is ``slipped``. ``tug_k`` 0: no tugs and no slip test.
 
     World and stopping rules: ``gravity`` 9.81 m/s^2 along -z; the closing motion stalls when
     both fingers move slower than ``stall_speed`` (0.1) times ``max_finger_speed`` for
@@ -197,6 +208,13 @@ class TrialSettings:
     flight_speed: float = DEFAULT_FLIGHT_SPEED
     gripper_translation_sigma: float = 0.0
     gripper_rotation_sigma: float = 0.0
+    object_translation_sigma: float = 0.0
+    object_rotation_sigma: float = 0.0
+    mu_sigma: float = 0.0
+    tug_k: float = DEFAULT_TUG_K
+    tug_time: float = 0.5
+    tug_angle: float = math.radians(30.0)
+    slip_limit: float = 0.005
     gravity: float = 9.81
     stall_speed: float = 0.1
     stall_steps: int = 3
@@ -228,7 +246,7 @@ class TrialSettings:
 _INTEGER_SETTINGS = ("solver_iterations", "check_every", "stall_steps", "lost_checks")
 _POSITIVE_SETTINGS = ("time_step", "mu", "settle_time", "approach_speed", "close_time",
                       "lift_time", "palm_force", "gear_force", "flight_speed", "gravity",
-                      "stall_speed")
+                      "stall_speed", "tug_time", "slip_limit")
 
 
 # ------------------------------------------------------------------------------ the scene
@@ -240,12 +258,21 @@ def _new_scene(settings: TrialSettings) -> tuple[World, int]:
     return world, _add_table(world, settings)
 
 
-def _add_table(world: World, settings: TrialSettings) -> int:
-    """The static plane z = 0 with the table's friction; its body id."""
+def _add_table(world: World, settings: TrialSettings, mu: float | None = None) -> int:
+    """The static plane z = 0 with the table's friction; its body id. ``mu``: the part's
+    friction coefficient in this scene (default ``settings.mu``)."""
     # Bullet combines rolling friction as rf_a * mu_b + mu_a * rf_b: set on the table only, the
     # part-table pair gets table_rolling and the finger-part pairs none
-    rolling = settings.table_rolling / settings.mu if settings.mu > 0 else 0.0
+    mu = settings.mu if mu is None else mu
+    rolling = settings.table_rolling / mu if mu > 0 else 0.0
     return world.add_plane(settings.table_friction, rolling)
+
+
+def tug_directions(angle: float) -> np.ndarray:
+    """(5, 3) unit world directions of the tugs: +z, then ``angle`` rad off +z toward +x, -x,
+    +y and -y."""
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[0.0, 0.0, 1.0], [s, 0.0, c], [-s, 0.0, c], [0.0, s, c], [0.0, -s, c]])
 
 
 def _angle_between(Ra: np.ndarray, Rb: np.ndarray) -> float:
@@ -300,18 +327,11 @@ def settle_pose(body: PartBody, T_table_part, settings: TrialSettings | None = N
 # ------------------------------------------------------------------------------ one trial
 
 
-def _grasp_pose(grasp: dict, settings: TrialSettings, seed: int) -> np.ndarray:
+def _grasp_pose(grasp: dict) -> np.ndarray:
     T = np.array(grasp["T_part_gripper"], dtype=float)
     if T.shape != (4, 4) or not np.all(np.isfinite(T)):
         raise PpgpError(f"grasp {grasp.get('id')!r}: T_part_gripper must be a finite 4x4 "
                         "transform")
-    if settings.gripper_translation_sigma > 0 or settings.gripper_rotation_sigma > 0:
-        rng = np.random.default_rng(seed)
-        dt = rng.normal(0.0, settings.gripper_translation_sigma, 3)
-        dr = rng.normal(0.0, settings.gripper_rotation_sigma, 3)
-        T = T.copy()
-        T[:3, :3] = rotation_matrix(dr) @ T[:3, :3]
-        T[:3, 3] += dt
     return T
 
 
@@ -320,7 +340,8 @@ def _smoothstep(s: float) -> float:
 
 
 _FLOAT_KEYS = ("settle_moved", "settle_turned", "penetration_pregrasp", "approach_depth",
-               "approach_force", "closed_opening", "final_opening", "lift_height", "slip")
+               "approach_force", "closed_opening", "final_opening", "lift_height", "slip",
+               "slip_hold")
 
 
 def run_trial(body: PartBody, gripper: dict, pose_id: int, T_table_part, grasp: dict,
@@ -334,7 +355,8 @@ def run_trial(body: PartBody, gripper: dict, pose_id: int, T_table_part, grasp: 
     grasp : one grasp record of grasps.json (uses ``id``, ``width`` and ``T_part_gripper``,
         part frame, metres)
     settings : TrialSettings
-    seed : int, recorded; drives only the optional gripper-pose perturbation
+    seed : int, recorded; drives only the execution noise (:func:`sim.perturbation.draw`
+        with the settings' sigmas; none by default)
     settled : :func:`settle_pose` of ``(body, T_table_part, settings)``, computed here if None
         (a runner settles each pose once and passes it to all its grasps; the row is the same)
 
@@ -345,17 +367,19 @@ def run_trial(body: PartBody, gripper: dict, pose_id: int, T_table_part, grasp: 
     width = float(grasp["width"])
     if not math.isfinite(width) or width < 0:
         raise PpgpError(f"grasp {grasp.get('id')!r}: width must be a length >= 0 (got {width})")
-    T_part_gripper = _grasp_pose(grasp, settings, seed)
+    T_part_gripper = _grasp_pose(grasp)
+    perturbation = draw(settings, seed)
     grasp_id = grasp.get("id")
     row = {"pose_id": int(pose_id), "grasp_id": None if grasp_id is None else int(grasp_id),
            "seed": int(seed), "outcome": None, "unstable": False, "settle_moved": 0.0,
            "settle_turned": 0.0, "penetration_pregrasp": 0.0, "approach_depth": 0.0,
            "approach_force": 0.0, "closed_opening": None, "final_opening": None,
-           "lift_height": 0.0, "slip": None, "contacts_end": 0, "steps": 0, "error": None}
+           "lift_height": 0.0, "slip": None, "contacts_end": 0, "steps": 0, "error": None,
+           **perturbation.row_fields(), "slip_hold": None}
     try:
         if settled is None:
             settled = settle_pose(body, T_table_part, settings)
-        _simulate(row, body, g, settled, T_part_gripper, width, settings)
+        _simulate(row, body, g, settled, T_part_gripper, perturbation, width, settings)
     except PpgpError:
         raise
     except Exception as err:  # noqa: BLE001  (any failure of the physics is recorded)
@@ -384,8 +408,53 @@ def _in_gripper(hand: GripperBody, world: World, part: int) -> np.ndarray:
     return T[:3, :3].T @ (world.pose(part)[:3, 3] - T[:3, 3])
 
 
+@dataclass
+class Pregrasp:
+    """A trial's scene at the pre-grasp (:func:`pregrasp_scene`), before anything is stepped.
+
+    world : World; plane, part : body ids; hand : GripperBody at the pre-grasp pose;
+    T_rest : (4, 4) the settled pose the gripper is carried by; T_part : (4, 4) where the part
+    rests (``T_rest`` under the object perturbation); T_grasp : (4, 4) the executed gripper
+    pose at the grasp, ``T_rest @ perturbed T_part_gripper``; mu : the part's friction
+    """
+
+    world: World
+    plane: int
+    part: int
+    hand: GripperBody
+    T_rest: np.ndarray
+    T_part: np.ndarray
+    T_grasp: np.ndarray
+    mu: float
+
+
+def pregrasp_scene(body: PartBody, g: ParallelJawGripper, settled: dict,
+                   T_part_gripper: np.ndarray, perturbation: Perturbation, width: float,
+                   s: TrialSettings) -> Pregrasp:
+    """This process's world emptied and set for step 3 of a trial (module docstring): the
+    table, the part at its settled pose moved by the object perturbation (with the perturbed
+    friction), and the gripper ``approach_distance`` behind the perturbed grasp pose, open."""
+    T_rest = np.array(settled["T_table_part"], dtype=float)
+    if T_rest.shape != (4, 4) or not np.all(np.isfinite(T_rest)):
+        raise PpgpError("settled T_table_part must be a finite 4x4 transform")
+    world = process_world()
+    world.reset(s.time_step, s.solver_iterations, s.gravity)
+    plane = _add_table(world, s, perturbation.mu)
+    T_part = perturbation.object_pose(T_rest)
+    part = world.load_part(body, T_part, perturbation.mu, friction_anchor=True)
+    T_grasp = T_rest @ perturbation.gripper_pose(T_part_gripper)
+    T_pre = T_grasp.copy()
+    T_pre[:3, 3] -= s.approach_distance * T_grasp[:3, 2]
+    opening = min(width + s.clearance, g.max_opening)
+    hand = GripperBody(world.client, g, gripper_urdf_path(g, _gripper_folder(body)), T_pre, opening,
+                       palm_force=s.palm_force, gear_force=s.gear_force,
+                       finger_mass=drive_mass(g, s.time_step, s.flight_speed))
+    return Pregrasp(world, plane, part, hand, T_rest, T_part, T_grasp, perturbation.mu)
+
+
 def _simulate(row: dict, body: PartBody, g: ParallelJawGripper, settled: dict,
-              T_part_gripper: np.ndarray, width: float, s: TrialSettings) -> None:
+              T_part_gripper: np.ndarray, perturbation: Perturbation, width: float,
+              s: TrialSettings) -> None:
     row.update(unstable=bool(settled["unstable"]), settle_moved=settled["moved"],
                settle_turned=settled["turned"])
     steps = int(settled["steps"])
@@ -396,22 +465,13 @@ def _simulate(row: dict, body: PartBody, g: ParallelJawGripper, settled: dict,
 
     if not settled["rested"]:
         return done("unstable_pose")
-    T_rest = np.array(settled["T_table_part"], dtype=float)
-    if T_rest.shape != (4, 4) or not np.all(np.isfinite(T_rest)):
-        raise PpgpError("settled T_table_part must be a finite 4x4 transform")
-    world, plane = _new_scene(s)
-    part = world.load_part(body, T_rest, s.mu, friction_anchor=True)
-
-    # pre-grasp
-    T_grasp = T_rest @ T_part_gripper
+    scene = pregrasp_scene(body, g, settled, T_part_gripper, perturbation, width, s)
+    world, plane, part, hand = scene.world, scene.plane, scene.part, scene.hand
+    T_rest, T_part, T_grasp = scene.T_rest, scene.T_part, scene.T_grasp
     approach = T_grasp[:3, 2]
-    opening = min(width + s.clearance, g.max_opening)
-    T_pre = T_grasp.copy()
-    T_pre[:3, 3] -= s.approach_distance * approach
-    hand = GripperBody(world.client, g, gripper_urdf_path(g, _gripper_folder(body)), T_pre, opening,
-                       palm_force=s.palm_force, gear_force=s.gear_force,
-                       finger_mass=drive_mass(g, s.time_step, s.flight_speed))
-    # one query per body gives both the penetration here and the free stretch of the approach
+
+    # pre-grasp: one query per body gives both the penetration here and the free stretch of
+    # the approach
     reach = s.approach_distance + s.approach_lead
     d_part = world.min_distance(hand.uid, part, reach)
     d_table = world.min_distance(hand.uid, plane, reach)
@@ -446,8 +506,8 @@ def _simulate(row: dict, body: PartBody, g: ParallelJawGripper, settled: dict,
             return done("approach_collision_table" if table else "approach_collision_part")
 
     now = world.pose(part)
-    if (np.linalg.norm(now[:3, 3] - T_rest[:3, 3]) > s.approach_nudge
-            or _angle_between(now[:3, :3], T_rest[:3, :3])
+    if (np.linalg.norm(now[:3, 3] - T_part[:3, 3]) > s.approach_nudge
+            or _angle_between(now[:3, :3], T_part[:3, :3])
             > s.approach_nudge_angle):
         row["final_opening"] = hand.opening()
         return done("approach_collision_part")
@@ -476,33 +536,44 @@ def _simulate(row: dict, body: PartBody, g: ParallelJawGripper, settled: dict,
         return done("missed")
     grasped_at = _in_gripper(hand, world, part)
 
-    # lift, hold, shake
-    lift_steps, hold_steps = s.steps(s.lift_time), s.steps(s.hold_time)
-    total = lift_steps + hold_steps + (s.steps(s.shake_time) if s.shake else 0)
+    # lift, hold, shake, then the tugs (phases end at these step counts)
+    lift_end = s.steps(s.lift_time)
+    hold_end = lift_end + s.steps(s.hold_time)
+    shake_end = hold_end + (s.steps(s.shake_time) if s.shake else 0)
+    tug_steps = s.steps(s.tug_time) if s.tug_k > 0 else 0
+    total = shake_end + TUG_DIRECTIONS * tug_steps
+    pulls = (s.tug_k * body.mass * s.gravity) * tug_directions(s.tug_angle)
     base = T_grasp[:3, 3]
     omega = 2.0 * math.pi * s.shake_frequency
-    lost, dropped_early, table = 0, False, plane
+    lost, dropped_at, table, held_at = 0, 0, plane, None
     for k in range(1, total + 1):
         target = base.copy()
-        target[2] += s.lift_distance * _smoothstep(min(1.0, k / lift_steps))
-        if k > lift_steps + hold_steps:
-            a = s.shake_amplitude * math.sin(omega * (k - lift_steps - hold_steps) * s.time_step)
+        target[2] += s.lift_distance * _smoothstep(min(1.0, k / lift_end))
+        if hold_end < k <= shake_end:
+            a = s.shake_amplitude * math.sin(omega * (k - hold_end) * s.time_step)
             target[0] += a
             target[2] += a
         hand.move_position(target.tolist(), quat)
+        if k > shake_end:
+            world.push(part, pulls[(k - shake_end - 1) // tug_steps])
         hand.step()
         steps += 1
+        if k == lift_end:
+            held_at = _in_gripper(hand, world, part)
         low = min(world.lowest_z(part), hand.lowest_z())
         if table is not None and low > s.table_clearance:  # the table only while in reach
             world.remove(table)
             table = None
         elif table is None and low <= s.table_clearance:
-            table = _add_table(world, s)
+            table = _add_table(world, s, scene.mu)
         if k % s.check_every == 0:
             lost = lost + 1 if min(hand.held) == 0 else 0
             if lost >= s.lost_checks:
-                dropped_early = True
+                dropped_at = k
                 break
+        if k == shake_end and tug_steps and not _lifted(world, part, hand, T_rest, s):
+            dropped_at = k  # not held when the tugs would begin
+            break
 
     end = world.pose(part)
     if not np.all(np.isfinite(end)):
@@ -510,8 +581,23 @@ def _simulate(row: dict, body: PartBody, g: ParallelJawGripper, settled: dict,
         return done("sim_error")
     row["lift_height"] = float(end[2, 3] - T_rest[2, 3])
     row["final_opening"] = hand.opening()
-    row["slip"] = float(np.linalg.norm(_in_gripper(hand, world, part) - grasped_at))
+    in_gripper = _in_gripper(hand, world, part)
+    row["slip"] = float(np.linalg.norm(in_gripper - grasped_at))
+    if held_at is not None:
+        row["slip_hold"] = float(np.linalg.norm(in_gripper - held_at))
     touching = hand.touching(part, s.contact_distance)
     row["contacts_end"] = sum(touching)
-    lifted = row["lift_height"] >= s.success_fraction * s.lift_distance
-    done("success" if lifted and min(touching) > 0 and not dropped_early else "dropped")
+    if dropped_at or not _lifted(world, part, hand, T_rest, s):
+        in_tug = tug_steps > 0 and (dropped_at or total) > shake_end
+        return done("dropped_in_tug" if in_tug else "dropped_in_lift")
+    if tug_steps and row["slip_hold"] > s.slip_limit:
+        return done("slipped")
+    done("success")
+
+
+def _lifted(world: World, part: int, hand: GripperBody, T_rest: np.ndarray,
+            s: TrialSettings) -> bool:
+    """Both fingers touch the part and its centre of mass rose by ``success_fraction`` of the
+    lift (as of the last step)."""
+    rose = world.pose(part)[2, 3] - T_rest[2, 3] >= s.success_fraction * s.lift_distance
+    return bool(rose and min(hand.touching(part, s.contact_distance)) > 0)

@@ -2,7 +2,7 @@
 
 One JSON object per line (JSON Lines), one line per simulated trial, appended as trials finish
 (so the order of the lines is the order they finished in, which depends on the number of
-workers; key rows by ``(pose_id, grasp_id)``). Numbers are written as planner.jsonio writes
+workers; key rows by ``(pose_id, grasp_id, repeat)``, :func:`trial_key`). Numbers are written as planner.jsonio writes
 them (shortest round-trip repr, ``-0.0`` as ``0.0``, keys in a fixed order), each row on one
 line; a non-finite number a trial returned is written as ``null``. Every row is flushed and
 fsynced before the next trial is recorded.
@@ -20,23 +20,37 @@ Row keys (``ppgp.trial/1``)
     the masking method of the package the grasps were planned on (from grasps.json)
 ``pose_id``, ``grasp_id``
     the stable pose and the grasp (its rank by P_F within the pose) in grasps.json
+``repeat``
+    which of the run's ``repeats`` trials of the grasp this is (0, 1, ...)
 ``p_f``
     the grasp's planned robustness
 ``outcome``
-    ``success`` | ``approach_collision_part`` | ``approach_collision_table`` | ``missed`` |
-    ``dropped`` | ``unstable_pose`` | ``sim_error`` (see :mod:`sim.trial`)
+    one of :data:`OUTCOMES` (see :mod:`sim.trial`): ``success``; the failures by cause,
+    ``approach_collision_part`` | ``approach_collision_table`` (the gripper hit the part or
+    the table on its way in) | ``missed`` (a finger closed without touching the part) |
+    ``slipped`` (held to the end, but it moved more than ``slip_limit`` in the gripper over
+    the hold and tugs) | ``dropped_in_lift`` (lost during the lift, hold or shake) |
+    ``dropped_in_tug`` (lost while tugged); and ``unstable_pose`` | ``sim_error``
 ``collides_true_part``
     whether the planned gripper pose, along its approach, collides with the exact TRUE mesh
     (python-fcl, independent of the physics; :mod:`sim.true_collision`)
 ``unstable``, ``settle_moved``, ``settle_turned``, ``penetration_pregrasp``, ``lift_height``, ...
     every other field the physics trial returned (:func:`sim.trial.run_trial`, which documents
     them), in its order: at present also ``approach_depth``, ``approach_force``,
-    ``closed_opening``, ``final_opening``, ``contacts_end``, ``steps``, ``error`` and
+    ``closed_opening``, ``final_opening``, ``slip``, ``contacts_end``, ``steps``, ``error``;
+    the drawn perturbation ``gripper_dx`` (3, m), ``gripper_dr`` (3, rad; both part frame),
+    ``object_dx``, ``object_dy`` (m, table frame), ``object_dyaw`` (rad) and ``mu`` (the part's
+    friction in this trial; all zero and the mean with ``--noise none``); ``slip_hold`` (m, the
+    part's motion in the gripper frame from the end of the lift to the end) and
     ``wall_time`` (the only field that differs between two runs of the same trial)
 ``seed``
-    the trial's own seed, ``SeedSequence([run_seed, pose_id, grasp_id]).generate_state(1)[0]``
-``run_seed``, ``shake``, ``density``
-    the run's ``--seed``, ``--shake`` and ``--density`` (the options that change outcomes)
+    the trial's own seed,
+    ``SeedSequence([run_seed, pose_id, grasp_id, repeat]).generate_state(1)[0]``
+``run_seed``, ``shake``, ``density``, ``coacd_threshold``, ``noise``, ``repeats``, ``tug_k``
+    the run's ``--seed``, ``--shake``, ``--density``, ``--coacd-threshold``, the execution
+    noise it resolved (``noise``: ``gripper_translation_sigma``, ``gripper_rotation_sigma``,
+    ``object_translation_sigma``, ``object_rotation_sigma``, ``mu_sigma`` and the mean ``mu``),
+    ``--repeats`` and ``--tug-k`` (the options that change outcomes)
 
 Resume rule
 -----------
@@ -44,8 +58,8 @@ Opening an existing log (:class:`TrialLog`) reads every row. A last line without
 or that is not valid JSON is what a write interrupted by a crash leaves: it is dropped (the file
 is truncated back to the end of the last complete line, and the caller is told). Any other line
 that is not a ``ppgp.trial/1`` row, a row whose identity (part, grasps file, run options)
-differs from this run's, or a ``(pose_id, grasp_id)`` recorded twice is an error: pick another
-output or delete the file. The recorded ``(pose_id, grasp_id)`` pairs are then skipped, so every
+differs from this run's, or a ``(pose_id, grasp_id, repeat)`` recorded twice is an error: pick
+another output or delete the file. The recorded trials are then skipped, so every
 trial appears exactly once however often the run is killed and restarted. The log is locked
 (``flock``) while open, so two runs cannot write it at once.
 """
@@ -56,7 +70,7 @@ import json
 import math
 import os
 from pathlib import Path
-from typing import Any, Callable, Iterable
+from typing import Any, Callable
 
 from planner.errors import PpgpError
 from planner.jsonio import loads_strict, to_jsonable
@@ -75,12 +89,20 @@ IDENTITY_LABELS = {
     "shake": "--shake",
     "density": "--density",
     "coacd_threshold": "--coacd-threshold",
+    "noise": "execution noise (--noise, --noise-scale and the sigma options)",
+    "repeats": "--repeats",
+    "tug_k": "--tug-k",
 }
 """The identity keys a resumed log must share with the run, and how to name them to the user."""
 
 OUTCOMES = ("success", "approach_collision_part", "approach_collision_table", "missed",
-            "dropped", "unstable_pose", "sim_error")
-"""Every value of a row's ``outcome`` (:func:`sim.trial.run_trial`)."""
+            "slipped", "dropped_in_lift", "dropped_in_tug", "unstable_pose", "sim_error")
+"""Every value of a row's ``outcome`` (:func:`sim.trial.run_trial`), the one definition."""
+
+
+def trial_key(row: dict) -> tuple:
+    """A row's ``(pose_id, grasp_id, repeat)``."""
+    return (row.get("pose_id"), row.get("grasp_id"), row.get("repeat"))
 
 
 def _finite_or_none(value: Any) -> Any:
@@ -128,7 +150,7 @@ class TrialLog:
     say : optional callback for messages to the user (the torn-line repair)
 
     Attributes: ``rows`` (list of dict, in file order), ``keys`` (set of recorded
-    ``(pose_id, grasp_id)``), ``dropped_bytes`` (bytes of a torn last line removed, 0 if none).
+    ``(pose_id, grasp_id, repeat)``), ``dropped_bytes`` (bytes of a torn last line removed, 0 if none).
     Use as a context manager, or call :meth:`close`.
     """
 
@@ -137,7 +159,7 @@ class TrialLog:
         self.path = Path(path)
         self.identity = dict(identity)
         self.rows: list[dict] = []
-        self.keys: set[tuple[int, int]] = set()
+        self.keys: set[tuple[int, int, int]] = set()
         self.dropped_bytes = 0
         folder = self.path.parent if str(self.path.parent) else Path(".")
         if self.path.exists() and not self.path.is_file():
@@ -215,10 +237,6 @@ class TrialLog:
         if row.get("format") != FORMAT:
             raise PpgpError(f"{where} is not a {FORMAT} row (format {_show(row.get('format'))}):"
                             " pick another -o or delete the file")
-        key = (row.get("pose_id"), row.get("grasp_id"))
-        if not all(_is_index(k) for k in key):
-            raise PpgpError(f"{where} has no valid pose_id and grasp_id: pick another -o or "
-                            "delete the file")
         for name, value in self.identity.items():
             if row.get(name) != value:
                 label = IDENTITY_LABELS.get(name, name)
@@ -227,9 +245,13 @@ class TrialLog:
                     f"({_show(row.get(name))} there, {_show(value)} now, {where}): rerun with the "
                     "same part, grasps and options to resume, or pick another -o, or delete the "
                     "file to start over")
+        key = trial_key(row)
+        if not all(_is_index(k) for k in key):
+            raise PpgpError(f"{where} has no valid pose_id, grasp_id and repeat: pick another -o "
+                            "or delete the file")
         if key in self.keys:
-            raise PpgpError(f"{where} records trial (pose {key[0]}, grasp {key[1]}) a second "
-                            "time: pick another -o or delete the file")
+            raise PpgpError(f"{where} records trial (pose {key[0]}, grasp {key[1]}, repeat "
+                            f"{key[2]}) a second time: pick another -o or delete the file")
         self.keys.add(key)
         self.rows.append(row)
 
@@ -242,7 +264,7 @@ class TrialLog:
         """
         if self._fd < 0:
             raise ValueError("the trial log is closed")
-        key = (row["pose_id"], row["grasp_id"])
+        key = trial_key(row)
         if key in self.keys:
             raise ValueError(f"trial {key} is already in {self.path}")
         data = memoryview(encode_row(row))
@@ -299,7 +321,3 @@ def _fsync_folder(folder: Path) -> None:
     finally:
         os.close(fd)
 
-
-def rows_by_key(rows: Iterable[dict]) -> dict[tuple[int, int], dict]:
-    """Rows keyed by ``(pose_id, grasp_id)``."""
-    return {(r["pose_id"], r["grasp_id"]): r for r in rows}

@@ -75,6 +75,13 @@ class World:
     def set_pose(self, uid: int, position, quaternion) -> None:
         p.resetBasePositionAndOrientation(uid, position, quaternion, physicsClientId=self.client)
 
+    def push(self, uid: int, force) -> None:
+        """Apply ``force`` (3,), N in the world frame, at body ``uid``'s centre of mass for the
+        next step (PyBullet clears external forces after every step)."""
+        position = self.position_orientation(uid)[0]
+        p.applyExternalForce(uid, -1, [float(f) for f in force], position, p.WORLD_FRAME,
+                             physicsClientId=self.client)
+
     def velocity(self, uid: int) -> tuple[tuple, tuple]:
         """Linear (m/s) and angular (rad/s) base velocity (3,) each of body ``uid``."""
         return p.getBaseVelocity(uid, physicsClientId=self.client)

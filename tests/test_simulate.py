@@ -33,13 +33,14 @@ from planner.service.collision import CollisionChecker
 from planner.service.plan import PlanParams, plan_grasps
 from sim.body import DEFAULT_THRESHOLD
 from sim.simulate import OUTCOMES, Physics, read_grasps, select_tasks, trial_seed
-from sim.trial_log import FORMAT, read_rows
+from sim.trial_log import FORMAT, read_rows, trial_key
 from sim.true_collision import TrueCollision
 from tests.conftest import REPO
 from tests.helpers import assert_user_error, run_cli
 
 PART = "builtin:connector"
-REQUIRED = ("format", "part", "part_sha256", "grasps_sha256", "pose_id", "grasp_id", "p_f",
+REQUIRED = ("format", "part", "part_sha256", "grasps_sha256", "pose_id", "grasp_id", "repeat",
+            "p_f", "noise", "repeats", "tug_k",
             "method", "outcome", "collides_true_part", "seed", "lift_height", "final_opening",
             "contacts_end", "unstable", "settle_moved", "settle_turned", "wall_time",
             "penetration_pregrasp")
@@ -63,6 +64,13 @@ class FakeSettings:
     shake: bool = False
     approach_distance: float = 0.1
     clearance: float = 0.01
+    tug_k: float = 2.0
+    mu: float = 0.5
+    gripper_translation_sigma: float = 0.0
+    gripper_rotation_sigma: float = 0.0
+    object_translation_sigma: float = 0.0
+    object_rotation_sigma: float = 0.0
+    mu_sigma: float = 0.0
 
 
 def fake_prepare_part_body(part, cache_dir=None, density=1200.0, threshold=0.05, seed=0):
@@ -176,10 +184,10 @@ def _alive(pid: int) -> bool:
 
 
 def _keyed(rows):
-    """Rows by (pose_id, grasp_id), wall_time left out; asserts no key appears twice."""
+    """Rows by (pose_id, grasp_id, repeat), wall_time left out; asserts no key appears twice."""
     out = {}
     for row in rows:
-        key = (row["pose_id"], row["grasp_id"])
+        key = trial_key(row)
         assert key not in out, f"trial {key} recorded twice"
         out[key] = {k: v for k, v in row.items() if k != "wall_time"}
     return out
@@ -210,7 +218,8 @@ def test_rows_carry_the_required_keys(grasps_file, reference):
     document = json.loads(raw)
     assert set(reference) == _all_tasks(grasps_file) and len(reference) == 6 * 4
     p_f = {(p["pose_id"], g["id"]): g["p_f"] for p in document["poses"] for g in p["grasps"]}
-    for (pose_id, grasp_id), row in reference.items():
+    for (pose_id, grasp_id, repeat), row in reference.items():
+        assert repeat == 0 and row["repeats"] == 1 and row["tug_k"] == 2.0
         assert set(REQUIRED) - {"wall_time"} <= set(row)
         assert row["format"] == FORMAT and row["part"] == "connector"
         assert row["part_sha256"] == part.sha256
@@ -248,12 +257,12 @@ def test_max_grasps_takes_the_top_grasps_of_each_pose(grasps_file, reference, fa
     out = tmp_path / "t.jsonl"
     assert _simulate(grasps_file, out, "--max-grasps", "2").exit_code == 0
     rows = _keyed(read_rows(out))
-    assert set(rows) == {(p, g) for p, g in reference if g < 2}
+    assert set(rows) == {k for k in reference if k[1] < 2}
     assert all(rows[k] == reference[k] for k in rows)
     # raising K on the same log resumes: only the new grasps run
     result = _simulate(grasps_file, out, "--max-grasps", "3")
     assert result.exit_code == 0 and "12 of 18 trials already recorded" in result.stderr
-    assert set(_keyed(read_rows(out))) == {(p, g) for p, g in reference if g < 3}
+    assert set(_keyed(read_rows(out))) == {k for k in reference if k[1] < 3}
 
 
 # ------------------------------------------------------------------------------- resume
@@ -425,7 +434,7 @@ def test_collides_true_part_for_a_grasp_moved_into_the_part(grasps_file, fake, t
     out = tmp_path / "t.jsonl"
     assert _simulate(moved, out, "--max-grasps", "2").exit_code == 0
     flags = {k: r["collides_true_part"] for k, r in _keyed(read_rows(out)).items()}
-    assert flags.pop((0, 0)) is True
+    assert flags.pop((0, 0, 0)) is True
     assert len(flags) == 11 and not any(flags.values())
 
 
@@ -525,7 +534,7 @@ def test_real_physics_a_grasp_through_the_part(real_box, tmp_path):
     spec, _, moved, cache = real_box
     out = tmp_path / "t.jsonl"
     assert _real(spec, moved, out, cache, k=1).exit_code == 0
-    row = _keyed(read_rows(out))[0, 0]
+    row = _keyed(read_rows(out))[0, 0, 0]
     assert row["collides_true_part"] is True
     assert row["outcome"] == "approach_collision_part", row
 

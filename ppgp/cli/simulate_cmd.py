@@ -7,6 +7,8 @@ import click
 from ppgp.cli.app import say
 from ppgp.cli.options import cache_option, coacd_threshold_option, open_part, part_options
 from ppgp.cli.progress import progress_bar
+from sim.body import DEFAULT_TUG_K
+from sim.perturbation import NOISE_MODES, OVERRIDE_OPTIONS
 from sim.simulate import (
     DEFAULT_DENSITY,
     WorkerCrashed,
@@ -35,14 +37,39 @@ from sim.simulate import (
               default=DEFAULT_DENSITY, show_default=True,
               help="Density of the true part (kg/m^3), for its mass and inertia.")
 @coacd_threshold_option
+@click.option("--noise", type=click.Choice(NOISE_MODES), default="none", show_default=True,
+              help="Execution noise: none executes each planned grasp exactly; plan draws each "
+                   "trial's gripper pose, friction and in-plane part pose from the noise model "
+                   "grasps.json records (P_F's).")
+@click.option("--noise-scale", type=float, default=None, metavar="S",
+              help="Multiply the plan's sigmas by S (with --noise plan)  [default: 1].")
+@click.option("--gripper-sigma-t", type=float, default=None, metavar="M",
+              help="Gripper translation sigma (m per axis), replacing the mode's.")
+@click.option("--gripper-sigma-r", type=float, default=None, metavar="RAD",
+              help="Gripper rotation sigma (rad per axis), replacing the mode's.")
+@click.option("--object-sigma-t", type=float, default=None, metavar="M",
+              help="Part in-plane translation sigma (m, table x and y), replacing the mode's.")
+@click.option("--object-sigma-r", type=float, default=None, metavar="RAD",
+              help="Part rotation sigma about the table normal (rad), replacing the mode's.")
+@click.option("--mu-sigma", type=float, default=None,
+              help="Friction coefficient sigma, replacing the mode's.")
+@click.option("--repeats", type=int, default=1, show_default=True, metavar="K",
+              help="Trials per grasp, each with its own seed and perturbation.")
+@click.option("--tug-k", type=float, default=DEFAULT_TUG_K, show_default=True, metavar="K",
+              help="After the hold, tug the part with K times its weight up and in four "
+                   "tilted directions; a part that slips is a failure (0: no tugs).")
 @click.option("-o", "--output", type=click.Path(dir_okay=False), required=True,
               help="Trial log (JSON Lines, format ppgp.trial/1); an existing one is resumed.")
 def simulate_command(part, units, max_faces, grasps_path, max_grasps, shake, workers, seed,
-                     cache_dir, density, coacd_threshold, output):
+                     cache_dir, density, coacd_threshold, noise, noise_scale, gripper_sigma_t,
+                     gripper_sigma_r, object_sigma_t, object_sigma_r, mu_sigma, repeats, tug_k,
+                     output):
     """Try the planned grasps of GRASPS.json on the TRUE PART, one physics trial per grasp.
 
     In each trial the true part rests in the planned stable pose and the gripper the plan was
-    made for approaches, closes, lifts and holds (and shakes with --shake). One row per trial is
+    made for approaches, closes, lifts, holds (and shakes with --shake) and is tugged
+    (--tug-k), --repeats times per grasp, under the plan's execution noise with --noise plan.
+    One row per trial is
     appended to the output as trials finish; rerunning the same command resumes an
     interrupted run. Every row also says whether the planned gripper pose collides with the
     true mesh (python-fcl), independently of the physics.
@@ -50,11 +77,15 @@ def simulate_command(part, units, max_faces, grasps_path, max_grasps, shake, wor
     loaded = open_part(part, units, max_faces)
     grasps = read_grasps(grasps_path)
     check_part(grasps, loaded)
+    given = (gripper_sigma_t, gripper_sigma_r, object_sigma_t, object_sigma_r, mu_sigma)
+    sigmas = dict(zip(OVERRIDE_OPTIONS, given))
     with progress_bar("trials", "trial") as progress:
         try:
             run = simulate(loaded, grasps, output, max_grasps=max_grasps, shake=shake,
                            workers=workers, seed=seed, cache_dir=cache_dir, density=density,
-                           progress=progress, say=say, coacd_threshold=coacd_threshold)
+                           progress=progress, say=say, coacd_threshold=coacd_threshold,
+                           noise=noise, noise_scale=noise_scale, sigmas=sigmas,
+                           repeats=repeats, tug_k=tug_k)
         except WorkerCrashed as err:
             raise click.ClickException(
                 f"{err}; the trials finished so far are safe in {output}: rerun the same "
