@@ -1,7 +1,8 @@
 """Benchmark: simulated grasp trials per second on one core, and the coacd cost per part.
 
 Run by hand: ``OMP_NUM_THREADS=1 python benchmarks/bench_trials.py [--parts SPEC ...]
-[--grasps 40] [--cache DIR] [--threshold 0.05] [--shake] [--iterations 50]``.
+[--grasps 40] [--cache DIR] [--threshold 0.05] [--shake] [--iterations 50] [--tug-k 2]
+[--noise none|plan] [--noise-scale S] [--repeats K] [--spread]``.
 
 For each part (default: a 40 x 40 x 80 mm box, the default built-in part and four shared
 parts, three of them with many coacd pieces) it
@@ -12,11 +13,15 @@ parts, three of them with many coacd pieces) it
 2. plans grasps on the unmasked part (an empty label, ``delete`` masking is then the identity)
    with :func:`planner.service.plan.plan_grasps`, franka_hand, up to ``--grasps`` per pose
    over the poses with probability >= 0.01, and keeps the first ``--grasps`` of them in pose
-   order;
+   order; with ``--spread`` instead it plans the most probable pose at tau 0 (n = 1,000) and
+   keeps ``--grasps`` grasps at evenly spaced ranks of P_F, so that they span its range;
 3. runs them as ``ppgp simulate`` does, in this process (one DIRECT client): each pose
    settled once (:func:`sim.trial.settle_pose`), then :func:`sim.trial.run_trial` from the
-   settled pose, and reports wall-clock and CPU trials per second (settling included), the
-   mean steps per trial and the outcome counts.
+   settled pose, ``--repeats`` times per grasp with the seeds and execution noise of
+   ``ppgp simulate --noise ... --repeats ... --tug-k ...``, and reports wall-clock and CPU
+   trials per second (settling included), the mean steps per trial, the outcome counts, the
+   success rate and the trial-level ROC AUC of P_F against success
+   (:func:`sim.evaluation.metrics.roc_auc`, "-" when every trial has the same outcome).
 
 It prints wall-clock and process CPU rates: on a machine shared with other jobs the CPU rate is
 the fair one.
@@ -26,6 +31,7 @@ from __future__ import annotations
 
 import argparse
 import collections
+import dataclasses
 import shutil
 import tempfile
 import time
@@ -40,7 +46,10 @@ from planner.owner.part import load_part
 from planner.owner.stable_poses import compute_stable_poses
 from planner.owner.upload import build_package
 from planner.service.plan import PlanParams, plan_grasps
-from sim.body import DEFAULT_THRESHOLD, prepare_part_body
+from sim.body import DEFAULT_MU, DEFAULT_THRESHOLD, DEFAULT_TUG_K, prepare_part_body
+from sim.evaluation.metrics import roc_auc
+from sim.perturbation import NOISE_MODES, noise_settings
+from sim.simulate import trial_seed
 from sim.trial import TrialSettings, run_trial, settle_pose
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "parts"
@@ -66,24 +75,35 @@ def main() -> None:
     parser.add_argument("--shake", action="store_true")
     parser.add_argument("--threshold", type=float, default=DEFAULT_THRESHOLD,
                         help="coacd concavity threshold (default: %(default)s)")
+    parser.add_argument("--tug-k", type=float, default=DEFAULT_TUG_K,
+                        help="tug force in part weights, 0 for none (default: %(default)s)")
+    parser.add_argument("--noise", choices=NOISE_MODES, default="none")
+    parser.add_argument("--noise-scale", type=float, default=None)
+    parser.add_argument("--repeats", type=int, default=1, help="trials per grasp")
+    parser.add_argument("--spread", action="store_true",
+                        help="grasps spread over P_F of a tau-0 plan of the top pose")
     args = parser.parse_args()
     scratch = Path(tempfile.mkdtemp(prefix="ppgp-bench-"))
     cache = Path(args.cache) if args.cache else scratch / "cache"
     gripper = load_gripper("franka_hand")
-    settings = TrialSettings(solver_iterations=args.iterations, shake=args.shake)
+    settings = TrialSettings(solver_iterations=args.iterations, shake=args.shake,
+                             tug_k=args.tug_k)
     print(f"solver iterations {settings.solver_iterations}, shake {settings.shake}, "
-          f"cache {cache}")
+          f"tug_k {settings.tug_k}, noise {args.noise} x{args.noise_scale or 1}, "
+          f"repeats {args.repeats}, cache {cache}")
     print(f"{'part':26s} {'pieces':>6s} {'coacd s':>8s} {'cpu s':>6s} {'cached s':>8s} "
-          f"{'trials':>6s} {'trials/s':>8s} {'cpu t/s':>7s} {'steps':>5s}  outcomes")
+          f"{'trials':>6s} {'trials/s':>8s} {'cpu t/s':>7s} {'steps':>5s} {'rate':>5s} "
+          f"{'AUC':>5s}  outcomes")
     try:
         for spec in args.parts:
-            _bench(spec, scratch, cache, gripper, settings, args.grasps, args.threshold)
+            _bench(spec, scratch, cache, gripper, settings, args)
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
 
 
 def _bench(spec: str, scratch: Path, cache: Path, gripper, settings: TrialSettings,
-           grasps: int, threshold: float) -> None:
+           args) -> None:
+    grasps, threshold = args.grasps, args.threshold
     part = load_part(_box(scratch) if spec == "box" else spec)
     t0, c0 = time.perf_counter(), time.process_time()
     body = prepare_part_body(part, cache_dir=cache, threshold=threshold)
@@ -94,28 +114,45 @@ def _bench(spec: str, scratch: Path, cache: Path, gripper, settings: TrialSettin
     poses = compute_stable_poses(part.mesh, center_mass=[0.0, 0.0, 0.0])
     masked = mask_part(part, np.zeros(len(part.mesh.faces), dtype=bool), "delete")
     package = build_package(part, masked, poses)
-    document = plan_grasps(package, gripper, PlanParams(n=grasps))
-    jobs = [(pose["pose_id"], pose["T_table_part"], grasp)
-            for pose in document["poses"] for grasp in pose["grasps"]][:grasps]
+    if args.spread:
+        document = plan_grasps(package, gripper, PlanParams(n=1000, tau=0.0))
+        pose = max(document["poses"], key=lambda q: q["probability"])
+        ranked = sorted(pose["grasps"], key=lambda g: g["p_f"])
+        picks = np.unique(np.linspace(0, len(ranked) - 1, min(grasps, len(ranked))).astype(int))
+        jobs = [(pose["pose_id"], pose["T_table_part"], ranked[i]) for i in picks]
+    else:
+        document = plan_grasps(package, gripper, PlanParams(n=grasps))
+        jobs = [(pose["pose_id"], pose["T_table_part"], grasp)
+                for pose in document["poses"] for grasp in pose["grasps"]][:grasps]
+    noise = noise_settings(args.noise, document["parameters"]["robustness"], DEFAULT_MU,
+                           args.noise_scale)
+    settings = dataclasses.replace(settings, **noise)
     if not jobs:
         print(f"{part.name:26s} no grasps planned")
         return
     outcomes: collections.Counter = collections.Counter()
-    steps = 0
+    steps, scores, lifted = 0, [], []
     wall, cpu = time.perf_counter(), time.process_time()
     settled: dict = {}
-    for i, (pose_id, T, grasp) in enumerate(jobs):
+    for pose_id, T, grasp in jobs:
         if pose_id not in settled:
             settled[pose_id] = settle_pose(body, T, settings)
-        row = run_trial(body, gripper.to_dict(), pose_id, T, grasp, settings, seed=i,
-                        settled=settled[pose_id])
-        outcomes[row["outcome"]] += 1
-        steps += row["steps"]
+        for repeat in range(args.repeats):
+            row = run_trial(body, gripper.to_dict(), pose_id, T, grasp, settings,
+                            seed=trial_seed(0, pose_id, grasp["id"], repeat),
+                            settled=settled[pose_id])
+            outcomes[row["outcome"]] += 1
+            steps += row["steps"]
+            scores.append(grasp["p_f"])
+            lifted.append(row["outcome"] == "success")
     wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+    n = len(lifted)
+    auc = roc_auc(scores, lifted)
     summary = ", ".join(f"{k} {v}" for k, v in outcomes.most_common())
     print(f"{part.name:26s} {body.pieces:6d} {first:8.2f} {first_cpu:6.1f} {cached:8.4f} "
-          f"{len(jobs):6d} {len(jobs) / wall:8.1f} {len(jobs) / cpu:7.1f} "
-          f"{steps / len(jobs):5.0f}  {summary}", flush=True)
+          f"{n:6d} {n / wall:8.1f} {n / cpu:7.1f} {steps / n:5.0f} {sum(lifted) / n:5.2f} "
+          f"{'-' if auc is None else format(auc, '.2f'):>5s}  {summary}; P_F "
+          f"{min(scores):.2f}-{max(scores):.2f}", flush=True)
 
 
 if __name__ == "__main__":

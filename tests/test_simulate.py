@@ -32,7 +32,15 @@ from planner.owner.upload import build_package
 from planner.service.collision import CollisionChecker
 from planner.service.plan import PlanParams, plan_grasps
 from sim.body import DEFAULT_THRESHOLD
-from sim.simulate import OUTCOMES, Physics, read_grasps, select_tasks, trial_seed
+from sim.simulate import (
+    OUTCOMES,
+    Physics,
+    grasp_rates,
+    read_grasps,
+    select_tasks,
+    trial_seed,
+    wilson_interval,
+)
 from sim.trial_log import FORMAT, read_rows, trial_key
 from sim.true_collision import TrueCollision
 from tests.conftest import REPO
@@ -114,6 +122,9 @@ def fake_run_trial(body, gripper, pose_id, T_table_part, grasp, settings, seed, 
         "settle_turned": float(rng.uniform(0, 1e-2)),
         "wall_time": time.perf_counter() - start,
         "penetration_pregrasp": float(rng.uniform(0, 1e-4)),
+        "settings_seen": [settings.tug_k, settings.mu, settings.gripper_translation_sigma,
+                          settings.gripper_rotation_sigma, settings.object_translation_sigma,
+                          settings.object_rotation_sigma, settings.mu_sigma],
     }
 
 
@@ -341,6 +352,93 @@ def test_a_log_of_another_run_is_refused(grasps_file, fake, tmp_path):
     assert_user_error(_simulate(grasps_file, out), "a second time")
 
 
+def test_repeats_give_rows_keyed_by_repeat_with_their_own_seeds(grasps_file, reference, fake,
+                                                               tmp_path):
+    out = tmp_path / "t.jsonl"
+    assert _simulate(grasps_file, out, "--max-grasps", "1", "--repeats", "3").exit_code == 0
+    rows = _keyed(read_rows(out))
+    assert set(rows) == {(p, g, r) for p, g, _ in reference if g < 1 for r in range(3)}
+    for (p, g, r), row in rows.items():
+        assert row["seed"] == trial_seed(0, p, g, r) and row["repeats"] == 3
+    # repeat 0 keeps the seed a trial had before repeats: SeedSequence([seed, pose, grasp])
+    assert trial_seed(4, 2, 7) == int(np.random.SeedSequence([4, 2, 7]).generate_state(1)[0])
+    assert len({row["seed"] for row in rows.values()}) == len(rows)
+    # resumable, and a log of another --repeats is refused by name
+    assert "18 of 18 trials already recorded" in _simulate(
+        grasps_file, out, "--max-grasps", "1", "--repeats", "3").stderr
+    assert_user_error(_simulate(grasps_file, out, "--max-grasps", "1", "--repeats", "2"),
+                      "--repeats", "another -o")
+
+
+def test_plan_noise_reaches_the_physics_and_the_rows(grasps_file, fake, tmp_path):
+    robustness = json.loads(Path(grasps_file).read_text())["parameters"]["robustness"]
+    out = tmp_path / "plan.jsonl"
+    assert _simulate(grasps_file, out, "--max-grasps", "1", "--noise", "plan",
+                     "--noise-scale", "0.5", "--mu-sigma", "0.02", "--tug-k", "0").exit_code == 0
+    row = read_rows(out)[0]
+    half = [0.5 * robustness[f"sigma_{name}"] for name in
+            ("gripper_translation", "gripper_rotation", "object_translation", "object_rotation")]
+    assert row["settings_seen"] == [0.0, robustness["mu"], *half, 0.02]
+    assert row["noise"] == {"gripper_translation_sigma": half[0], "gripper_rotation_sigma": half[1],
+                            "object_translation_sigma": half[2], "object_rotation_sigma": half[3],
+                            "mu_sigma": 0.02, "mu": robustness["mu"]}
+    assert row["tug_k"] == 0.0
+    none = tmp_path / "none.jsonl"
+    assert _simulate(grasps_file, none, "--max-grasps", "1", "--gripper-sigma-t", "0.001"
+                     ).exit_code == 0
+    assert read_rows(none)[0]["settings_seen"] == [2.0, 0.5, 0.001, 0.0, 0.0, 0.0, 0.0]
+    base = ["--max-grasps", "1", "--noise", "plan", "--mu-sigma", "0.02"]
+    assert "6 of 6 trials already recorded" in _simulate(
+        grasps_file, out, *base, "--noise-scale", "0.5", "--tug-k", "0").stderr
+    for changed, named in ((["--noise-scale", "0.6", "--tug-k", "0"], "--noise-scale"),
+                           (["--noise-scale", "0.5", "--tug-k", "1"], "--tug-k"),
+                           (["--noise-scale", "0.5"], "--tug-k")):
+        assert_user_error(_simulate(grasps_file, out, *base, *changed), named, "another -o")
+
+
+@pytest.mark.parametrize("options, named", [
+    (["--repeats", "0"], "--repeats"), (["--noise", "plan", "--noise-scale", "-1"], "--noise-scale"),
+    (["--noise-scale", "0.5"], "--noise plan"), (["--gripper-sigma-t", "-0.001"], "--gripper-sigma-t"),
+    (["--mu-sigma", "nan"], "--mu-sigma"), (["--tug-k", "-1"], "--tug-k"),
+    (["--noise", "sometimes"], "--noise")])
+def test_bad_noise_options_are_one_line_errors_and_write_nothing(grasps_file, fake, tmp_path,
+                                                                 options, named):
+    out = tmp_path / "t.jsonl"
+    assert_user_error(_simulate(grasps_file, out, *options), named)
+    assert not out.exists()
+
+
+def test_plan_noise_needs_the_plans_noise_model(grasps_file, fake, tmp_path):
+    document = json.loads(Path(grasps_file).read_text())
+    del document["parameters"]["robustness"]
+    bare = tmp_path / "bare.json"
+    write_json_atomic(bare, document)
+    assert _simulate(bare, tmp_path / "none.jsonl", "--max-grasps", "1").exit_code == 0
+    assert_user_error(_simulate(bare, tmp_path / "t.jsonl", "--noise", "plan"),
+                      "records no parameters.robustness", "--noise none")
+    document["parameters"]["robustness"] = {"mu": -1}
+    write_json_atomic(bare, document)
+    assert_user_error(_simulate(bare, tmp_path / "t.jsonl"), "parameters.robustness.mu")
+
+
+def test_wilson_interval_and_rates_per_grasp():
+    # known values (Wilson 1927; Newcombe 1998, Table I): 95 % intervals
+    assert wilson_interval(0, 10) == pytest.approx((0.0, 0.2775), abs=5e-5)
+    assert wilson_interval(5, 10) == pytest.approx((0.2366, 0.7634), abs=5e-5)
+    assert wilson_interval(10, 10) == pytest.approx((0.7225, 1.0), abs=5e-5)
+    assert wilson_interval(81, 263) == pytest.approx((0.2553, 0.3662), abs=5e-5)
+    assert wilson_interval(0, 0) == (0.0, 1.0)
+    with pytest.raises(ValueError):
+        wilson_interval(3, 2)
+    rows = [{"pose_id": 0, "grasp_id": 1, "p_f": 0.3, "outcome": o}
+            for o in ("success", "slipped", "success", "sim_error")]
+    rows += [{"pose_id": 0, "grasp_id": 0, "p_f": 0.9, "outcome": "dropped_in_tug"}]
+    rates = grasp_rates(rows)
+    assert [(r["grasp_id"], r["trials"], r["successes"]) for r in rates] == [(0, 1, 0), (1, 3, 2)]
+    assert rates[1]["rate"] == pytest.approx(2 / 3)
+    assert (rates[1]["low"], rates[1]["high"]) == wilson_interval(2, 3)
+
+
 def test_the_coacd_threshold_reaches_the_part_body_and_the_rows(grasps_file, tmp_path,
                                                                monkeypatch):
     asked = []
@@ -507,6 +605,14 @@ def test_real_physics_rows_do_not_depend_on_the_workers(real_box, tmp_path):
     result = _real(spec, grasps, two, cache, "--workers", "2")
     assert result.exit_code == 0, result.stderr
     assert _keyed(read_rows(two)) == _keyed(rows)
+    # under the plan's noise, several trials per grasp: the same rows with 1 or 2 workers
+    noisy = ("--noise", "plan", "--noise-scale", "0.5", "--repeats", "2")
+    one, two = tmp_path / "noisy1.jsonl", tmp_path / "noisy2.jsonl"
+    assert _real(spec, grasps, one, cache, *noisy, k=1).exit_code == 0
+    assert _real(spec, grasps, two, cache, *noisy, "--workers", "2", k=1).exit_code == 0
+    rows = _keyed(read_rows(one))
+    assert rows == _keyed(read_rows(two)) and len(rows) == 2 * len(poses)
+    assert len({tuple(r["gripper_dx"]) for r in rows.values()}) == len(rows)  # all drawn
 
 
 def test_real_physics_resumes_after_sigkill(real_box, tmp_path):

@@ -28,7 +28,8 @@ from planner.owner.part import load_part
 from planner.owner.stable_poses import compute_stable_poses
 from planner.service.gripper_pose import approach_for_pose, gripper_frames
 from sim.body import PartBody, load_part_body, prepare_part_body, read_manifest
-from sim.trial import TrialSettings, run_trial, settle_pose
+from sim.perturbation import draw
+from sim.trial import TrialSettings, pregrasp_scene, run_trial, settle_pose
 from sim.trial_log import OUTCOMES
 
 FRANKA = load_gripper("franka_hand")
@@ -169,13 +170,13 @@ def test_a_part_too_heavy_for_the_grip_force_drops(box, box_body, resting, cache
     heavy = prepare_part_body(box, cache_dir=cache, density=12.0 / box.volume)
     assert heavy.mass == pytest.approx(12.0)
     row = _trial(heavy, resting, grasp)
-    assert row["outcome"] == "dropped", row
+    assert row["outcome"] == "dropped_in_lift", row
     assert row["lift_height"] < 0.01
     # the 0.154 kg box needs m g / (2 mu) = 1.5 N of grip: 0.75 N drops it, 3 N lifts it
     needed = box_body.mass * 9.81 / (2 * SETTINGS.mu)
     weak = dict(FRANKA.to_dict(), max_grip_force=0.5 * needed)
     firm = dict(FRANKA.to_dict(), max_grip_force=2.0 * needed)
-    assert _trial(box_body, resting, grasp, gripper=weak)["outcome"] == "dropped"
+    assert _trial(box_body, resting, grasp, gripper=weak)["outcome"] == "dropped_in_lift"
     assert _trial(box_body, resting, grasp, gripper=firm)["outcome"] == "success"
 
 
@@ -228,9 +229,86 @@ def test_the_seed_only_matters_with_a_perturbation(box_body, resting):
     grasp = _grasp([0, 0, 0], _across(resting), 0.04, resting)
     a, b = _trial(box_body, resting, grasp, seed=1), _trial(box_body, resting, grasp, seed=2)
     assert _strip(a) | {"seed": 0} == _strip(b) | {"seed": 0}
-    noisy = TrialSettings(gripper_translation_sigma=0.003)
-    c, d = (_trial(box_body, resting, grasp, settings=noisy, seed=s) for s in (1, 2))
+    assert a["gripper_dx"] == [0.0] * 3 and a["object_dyaw"] == 0.0 and a["mu"] == SETTINGS.mu
+    c, d, e = (_trial(box_body, resting, grasp, settings=NOISY, seed=s) for s in (1, 2, 1))
     assert _strip(c) | {"seed": 0} != _strip(d) | {"seed": 0}
+    assert _strip(c) == _strip(e)  # the same seed: the same perturbation and row
+    assert c["gripper_dx"] == list(draw(NOISY, 1).gripper_dx) != d["gripper_dx"]
+    assert c["mu"] == draw(NOISY, 1).mu != SETTINGS.mu
+
+
+NOISY = TrialSettings(gripper_translation_sigma=0.003, gripper_rotation_sigma=0.05,
+                      object_translation_sigma=0.005, object_rotation_sigma=0.1, mu_sigma=0.1)
+
+
+def _angle(Ra, Rb) -> float:
+    return math.acos(min(1.0, (np.trace(Ra.T @ Rb) - 1.0) / 2.0))
+
+
+def test_the_executed_gripper_is_moved_by_the_drawn_perturbation(box_body, resting):
+    grasp = _grasp([0, 0, 0], _across(resting), 0.04, resting)
+    settled = settle_pose(box_body, resting, SETTINGS)
+    T_rest = np.array(settled["T_table_part"])
+    T_pg = np.array(grasp["T_part_gripper"])
+    nominal = pregrasp_scene(box_body, FRANKA, settled, T_pg, draw(SETTINGS, 3), 0.04, SETTINGS)
+    T_nominal = nominal.hand.pose()
+    drawn = draw(NOISY, 3)
+    scene = pregrasp_scene(box_body, FRANKA, settled, T_pg, drawn, 0.04, NOISY)
+    T_world = scene.hand.pose()  # the gripper loaded at the pre-grasp, as PyBullet has it
+    expected = T_rest @ drawn.gripper_pose(T_pg)
+    expected[:3, 3] -= SETTINGS.approach_distance * expected[:3, 2]
+    np.testing.assert_allclose(T_world, expected, atol=1e-6)
+    # by the drawn amount: the rotation angle |dr|, and at the grasp centre the shift dx
+    # (part frame, rotated into the world by the resting pose)
+    turned = _angle(T_nominal[:3, :3], T_world[:3, :3])
+    assert turned == pytest.approx(np.linalg.norm(drawn.gripper_dr), abs=1e-6) and turned > 0.01
+    centre = T_world[:3, 3] + SETTINGS.approach_distance * T_world[:3, 2]
+    centre0 = T_nominal[:3, 3] + SETTINGS.approach_distance * T_nominal[:3, 2]
+    np.testing.assert_allclose(centre - centre0, T_rest[:3, :3] @ drawn.gripper_dx, atol=1e-6)
+
+
+def test_a_resting_part_is_moved_in_the_plane_and_never_tilted(box_body, resting):
+    grasp = _grasp([0, 0, 0], _across(resting), 0.04, resting)
+    settled = settle_pose(box_body, resting, SETTINGS)
+    T_rest = np.array(settled["T_table_part"])
+    big = TrialSettings(object_translation_sigma=0.02, object_rotation_sigma=1.0)
+    for seed in range(3):
+        drawn = draw(big, seed)
+        assert drawn.gripper_dx == (0.0, 0.0, 0.0) and abs(drawn.object_dyaw) > 0.05
+        scene = pregrasp_scene(box_body, FRANKA, settled, np.array(grasp["T_part_gripper"]),
+                               drawn, 0.04, big)
+        for _ in range(120):  # half a second: it stays at rest where it was put
+            scene.world.step()
+        T = scene.world.pose(scene.part)
+        # the table normal in the part frame is the settled one: no tilt
+        np.testing.assert_allclose(T[:3, :3].T[:, 2], T_rest[:3, :3].T[:, 2], atol=1e-3)
+        np.testing.assert_allclose(T[:3, 3] - T_rest[:3, 3],
+                                   [drawn.object_dx, drawn.object_dy, 0.0], atol=5e-4)
+        assert _angle(T_rest[:3, :3], T[:3, :3]) == pytest.approx(abs(drawn.object_dyaw),
+                                                                  abs=2e-3)
+
+
+def test_a_tug_of_k_0_is_no_tug(box_body, resting):
+    grasp = _grasp([0.01, 0, 0], _across(resting), 0.04, resting)
+    none = _trial(box_body, resting, grasp, settings=TrialSettings(tug_k=0.0))
+    inert = TrialSettings(tug_k=0.0, tug_time=2.0, tug_angle=1.0, slip_limit=1e-9)
+    assert _strip(_trial(box_body, resting, grasp, settings=inert)) == _strip(none)
+    tugged = _trial(box_body, resting, grasp, settings=TrialSettings(tug_k=2.0))
+    assert none["outcome"] == tugged["outcome"] == "success"
+    assert tugged["steps"] == none["steps"] + 5 * SETTINGS.steps(SETTINGS.tug_time)
+    assert tugged["slip_hold"] < SETTINGS.slip_limit
+
+
+def test_a_tug_pulls_a_part_out_of_a_weak_grip(box, box_body, resting, cache):
+    grasp = _grasp([0, 0, 0], _across(resting), 0.04, resting)
+    # the 0.154 kg box needs m g / (2 mu) = 1.5 N to be held; 3 N holds its weight, not 3 times
+    # its weight (the tilted tugs add their pull to gravity's)
+    firm = dict(FRANKA.to_dict(), max_grip_force=2.0 * box_body.mass * 9.81 / (2 * SETTINGS.mu))
+    assert _trial(box_body, resting, grasp, gripper=firm,
+                  settings=TrialSettings(tug_k=0.0))["outcome"] == "success"
+    row = _trial(box_body, resting, grasp, gripper=firm, settings=TrialSettings(tug_k=3.0))
+    assert row["outcome"] in ("dropped_in_tug", "slipped"), row
+    assert row["lift_height"] < 0.05 or row["slip_hold"] > SETTINGS.slip_limit
 
 
 def test_bad_inputs_are_user_errors(box_body, resting):
