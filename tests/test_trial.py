@@ -458,3 +458,53 @@ def test_mass_and_inertia_in_pybullet_are_density_times_the_parts(which, box, bo
         m = body.mass
         np.testing.assert_allclose(info[2], [m * 0.0032 / 12, m * 0.008 / 12, m * 0.008 / 12],
                                    rtol=1e-6)
+
+
+# ------------------------------------------------------------- noise on a real part
+
+
+@pytest.fixture(scope="module")
+def valve_body(coacd_cache):
+    """builtin:valve_body, its body (the session's coacd cache) and an unmasked tau-0 plan of
+    its most probable pose, grasps ranked by P_F (lowest first)."""
+    from planner.owner.masking import mask_part
+    from planner.owner.upload import build_package
+    from planner.service.plan import PlanParams, plan_grasps
+
+    part = load_part("builtin:valve_body")
+    body = prepare_part_body(part, cache_dir=coacd_cache)
+    package = build_package(part, mask_part(part, np.zeros(len(part.mesh.faces), bool), "delete"),
+                            compute_stable_poses(part.mesh, center_mass=[0.0, 0.0, 0.0]))
+    document = plan_grasps(package, FRANKA, PlanParams(n=300, tau=0.0, min_prob=0.2))
+    pose = max(document["poses"], key=lambda q: q["probability"])
+    return body, document["parameters"]["robustness"], pose, sorted(pose["grasps"],
+                                                                    key=lambda g: g["p_f"])
+
+
+def test_fragile_grasps_fail_more_often_under_the_plans_noise_than_robust_ones(valve_body):
+    """The six grasps of lowest P_F (0.04) of a tau-0 plan against the three of highest P_F
+    (0.76-0.88), 18 trials each under half the plan's noise (tugs on)."""
+    from sim.perturbation import noise_settings
+    from sim.simulate import trial_seed, wilson_interval
+
+    body, robustness, pose, ranked = valve_body
+    settings = TrialSettings(**{**SETTINGS.to_dict(),
+                                **noise_settings("plan", robustness, SETTINGS.mu, 0.5)})
+    settled = settle_pose(body, pose["T_table_part"], settings)
+
+    def successes(grasps, repeats):
+        rows = [run_trial(body, FRANKA.to_dict(), pose["pose_id"], pose["T_table_part"], g,
+                          settings, trial_seed(0, pose["pose_id"], g["id"], r), settled)
+                for g in grasps for r in range(repeats)]
+        return sum(row["outcome"] == "success" for row in rows), len(rows)
+
+    fragile, robust = ranked[:6], ranked[-3:]
+    assert max(g["p_f"] for g in fragile) <= 0.05 and min(g["p_f"] for g in robust) >= 0.7
+    k_fragile, n_fragile = successes(fragile, 3)
+    k_robust, n_robust = successes(robust, 6)
+    low, high = wilson_interval(k_fragile, n_fragile), wilson_interval(k_robust, n_robust)
+    print(f"fragile {k_fragile}/{n_fragile} {low}, robust {k_robust}/{n_robust} {high}")
+    # measured 6/18 [0.16, 0.56] against 13/18 [0.49, 0.88]: each rate lies outside the
+    # other's 95 % interval
+    assert k_fragile / n_fragile < high[0] and k_robust / n_robust > low[1], (
+        k_fragile, n_fragile, k_robust, n_robust)
