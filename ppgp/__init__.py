@@ -17,6 +17,9 @@ The chain (``examples/quickstart.py`` runs it)::
     plan = ppgp.plan_package("part.ppgp", "franka_hand", ppgp.PlanParams(n=50, seed=0))
     plan.write("grasps.json")                                # = ppgp plan's grasps.json
     run = ppgp.simulate(part, plan, "trials.jsonl", max_grasps=5)
+    # under the plan's own noise, 5 trials per grasp: ppgp.grasp_rates(run.rows) gives each
+    # grasp's success rate with its Wilson 95 % interval
+    noisy = ppgp.simulate(part, plan, "noisy.jsonl", max_grasps=5, noise="plan", repeats=5)
 
 What serialises how:
 
@@ -89,6 +92,8 @@ _EXPORTS = {
     "SimulationRun": "sim.simulate:SimulationRun",
     "summarize": "sim.simulate:summarize",
     "summary_of": "sim.simulate:summary_of",
+    "grasp_rates": "sim.simulate:grasp_rates",
+    "wilson_interval": "sim.stats:wilson_interval",
     # evaluation (a campaign)
     "read_campaign": "sim.evaluation.campaign:read_campaign",
     "one_part_campaign": "sim.evaluation.campaign:one_part_campaign",

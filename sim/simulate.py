@@ -11,18 +11,22 @@ Steps:
    finite numbers, rigid transforms) and refuse it unless its ``part_sha256`` is the part's
    (:func:`check_part`).
 2. Tasks (:func:`select_tasks`): per pose, the ``max_grasps`` grasps of highest P_F (all by
-   default; grasps.json is ranked already, ties keep file order), one task per
-   ``(pose_id, grasp_id)``. Each task has its own seed,
-   ``SeedSequence([seed, pose_id, grasp_id]).generate_state(1)[0]`` (:func:`trial_seed`), so an
-   outcome depends on the task and ``--seed`` only, not on the number of workers or the order.
+   default; grasps.json is ranked already, ties keep file order), ``repeats`` tasks per grasp,
+   one per ``(pose_id, grasp_id, repeat)``. Each task has its own seed,
+   ``SeedSequence([seed, pose_id, grasp_id, repeat]).generate_state(1)[0]``
+   (:func:`trial_seed`), and so its own perturbation, so an outcome depends on the task and
+   ``--seed`` only, not on the number of workers or the order.
 3. Open the trial log, skip the tasks it records (resume).
-4. ``collides_true_part`` for every remaining task (:mod:`sim.true_collision`, python-fcl on
-   the true mesh, vectorised per pose), in the parent, before dispatch.
+4. ``collides_true_part`` for every remaining grasp as planned, unperturbed
+   (:mod:`sim.true_collision`, python-fcl on the true mesh, vectorised per pose), in the
+   parent, before dispatch.
 5. The true part body (:func:`sim.body.prepare_part_body`, coacd, cached on disk) is prepared
    in the parent. The trial settings are the defaults of :class:`sim.trial.TrialSettings`
-   with ``shake``, and the approach distance and jaw clearance of the plan (grasps.json
-   ``parameters.backoff`` and ``clearance``), so the physics approaches and opens the gripper
-   exactly as the planner checked it. Each pose with trials to run is settled once, in the
+   with ``shake`` and ``tug_k``, the approach distance and jaw clearance of the plan
+   (grasps.json ``parameters.backoff`` and ``clearance``), so the physics approaches and opens
+   the gripper exactly as the planner checked it, and the execution noise
+   (:func:`sim.perturbation.noise_settings`: none, or the plan's ``parameters.robustness``
+   sigmas times ``noise_scale`` and its mean friction, explicit sigmas replacing either). Each pose with trials to run is settled once, in the
    parent (:func:`sim.trial.settle_pose`, a pure function: its own fresh PyBullet scene), and
    every trial of the pose starts from that settled pose (``run_trial(..., settled=)``), so
    a row is the one a trial settling by itself would give.
@@ -71,6 +75,7 @@ from planner.validate import (
 )
 from sim.body import DEFAULT_DENSITY, DEFAULT_MU, DEFAULT_THRESHOLD, DEFAULT_TUG_K
 from sim.perturbation import noise_settings
+from sim.stats import wilson_interval
 from sim.threads import THREAD_VARIABLES, single_threaded_children
 from sim.trial_log import FORMAT, OUTCOMES, TrialLog
 from sim.true_collision import TrueCollision
@@ -677,28 +682,11 @@ def summarize(rows: Iterable[dict]) -> list[dict]:
     return [{"pose_id": pose_id, **summary_of(by_pose[pose_id])} for pose_id in sorted(by_pose)]
 
 
-def wilson_interval(successes: int, trials: int, z: float = 1.959963984540054) -> tuple:
-    """Wilson score interval of a success rate: ``(low, high)`` for ``successes`` of
-    ``trials`` (z 1.96: 95 %); ``(0.0, 1.0)`` for no trials.
-
-    ``(p + z^2/2n -+ z sqrt(p(1-p)/n + z^2/4n^2)) / (1 + z^2/n)`` with ``p = successes / n``:
-    unlike the normal interval it stays inside [0, 1] and is not empty at 0 or n successes.
-    """
-    if not (_is_int(trials) and _is_int(successes) and 0 <= successes <= trials):
-        raise ValueError(f"need 0 <= successes <= trials, got {successes!r} of {trials!r}")
-    if trials == 0:
-        return (0.0, 1.0)
-    n, p, z2 = float(trials), successes / trials, z * z
-    centre = p + z2 / (2.0 * n)
-    half = z * math.sqrt(p * (1.0 - p) / n + z2 / (4.0 * n * n))
-    scale = 1.0 + z2 / n
-    return (max(0.0, (centre - half) / scale), min(1.0, (centre + half) / scale))
-
-
 def grasp_rates(rows: Iterable[dict]) -> list[dict]:
     """Per grasp, in (pose_id, grasp_id) order: ``pose_id``, ``grasp_id``, ``p_f``, ``trials``
     (its rows but ``sim_error``), ``successes``, ``rate`` (successes / trials, None if no
-    trials) and ``low``, ``high``: the Wilson 95 % interval (:func:`wilson_interval`)."""
+    trials) and ``low``, ``high``: its Wilson 95 % interval (:func:`sim.stats.wilson_interval`;
+    None if no trials)."""
     by_grasp: dict[tuple[int, int], list[dict]] = {}
     for row in rows:
         by_grasp.setdefault((row["pose_id"], row["grasp_id"]), []).append(row)
@@ -706,7 +694,8 @@ def grasp_rates(rows: Iterable[dict]) -> list[dict]:
     for (pose_id, grasp_id), grasp_rows in sorted(by_grasp.items()):
         counted = [r for r in grasp_rows if r["outcome"] != "sim_error"]
         k = sum(r["outcome"] == "success" for r in counted)
-        low, high = wilson_interval(k, len(counted))
+        low, high = (float(v) for v in wilson_interval(k, len(counted))) if counted else (None,
+                                                                                        None)
         rates.append({"pose_id": pose_id, "grasp_id": grasp_id, "p_f": grasp_rows[0]["p_f"],
                       "trials": len(counted), "successes": k,
                       "rate": k / len(counted) if counted else None, "low": low, "high": high})

@@ -25,9 +25,12 @@ Trial, in order
      the normal one;
    - otherwise ``unstable = False``.
 
-2. Carry the grasp by the settled pose: ``T_world_gripper = T_world_part @ T_part_gripper``
-   (optionally perturbed with the seed, ``gripper_translation_sigma`` /
-   ``gripper_rotation_sigma``; off by default).
+2. Carry the grasp by the settled pose: ``T_world_gripper = T_rest @ T_part_gripper``, under
+   the trial's perturbation (:mod:`sim.perturbation`, drawn from the seed with the settings'
+   noise sigmas; none by default): ``T_part_gripper`` perturbed (gripper dx, dr), the part
+   resting at ``T_rest`` moved in the table plane and turned about the table normal (object
+   dx, dy, dyaw; never tilted) while the gripper is still carried by ``T_rest``, and the part's
+   friction coefficient drawn (``mu``). :func:`pregrasp_scene` builds this scene.
 3. Pre-grasp: the gripper (:mod:`sim.gripper_body`) is loaded ``approach_distance`` (0.10 m,
    the planner's collision back-off) behind the grasp pose along -approach, in a fresh scene
    with the part at its settled pose (at rest), the fingers open at
@@ -64,11 +67,22 @@ Trial, in order
    plane in every step, and nothing within reach of one step is lost (1 cm in a step is
    2.4 m/s). The table is removed as a body, which keeps the finger-part contacts and their
    friction anchors. Every ``check_every`` (12) steps the finger-part contacts are read;
-   none at ``lost_checks`` (2) checks in a row ends the trial early as ``dropped``.
-7. Outcome: ``success`` if at the end both fingers touch the part and its centre of mass rose
-   by at least ``success_fraction`` (0.5) of the lift (a part that swings or slides in the
-   grasp but stays held is lifted); otherwise ``dropped``. ``sim_error`` if PyBullet raised
-   or returned a non-finite state (``error`` holds the message).
+   none at ``lost_checks`` (2) checks in a row ends the trial early as dropped.
+7. Tugs (GraspDataGen's test; when ``tug_k > 0``, default 2): if the part is held (both
+   fingers touch it and it rose by ``success_fraction`` of the lift), a force of
+   ``tug_k * m * g`` pulls its centre of mass for ``tug_time`` (0.5 s) in each of
+   :func:`tug_directions` (+z, then ``tug_angle`` 30 degrees off +z toward +x, -x, +y, -y of
+   the world), one after the other, gravity still on and the palm target still; the contact
+   checks go on.
+8. Outcome: held at the end (both fingers touch the part and its centre of mass rose by at
+   least ``success_fraction`` (0.5) of the lift; a part that swings or slides in the grasp but
+   stays held is lifted) and, with tugs, its centre of mass moved at most ``slip_limit``
+   (5 mm) in the gripper frame from the end of the lift to the end (``slip_hold``):
+   ``success``; held but moved more: ``slipped``; not held: ``dropped_in_tug`` if it was
+   lost while tugged, else ``dropped_in_lift`` (lift, hold or shake). With ``tug_k`` 0 there
+   are no tugs and no slip test: the trial is step for step the lift-and-hold test of before
+   (``dropped_in_lift`` is what was ``dropped``). ``sim_error`` if PyBullet raised or
+   returned a non-finite state (``error`` holds the message).
 
 Row (JSON-ready; the runner adds part, pose and grasp identifiers of its own)
 -------------------------------------------------------------------------------
@@ -80,8 +94,10 @@ after squeezing; None if not reached), ``final_opening`` (m, at the end), ``lift
 the part's centre of mass rose from the settled pose to the end), ``slip`` (m, how far the
 part's centre of mass moved in the gripper frame from the squeeze to the end; None if not
 lifted), ``contacts_end`` (finger-part contact points at the end), ``steps`` (simulation steps),
-``error`` (None or a message), ``wall_time`` (s; the only key that differs between identical
-runs).
+``error`` (None or a message), the drawn perturbation (``gripper_dx`` (3,) m, ``gripper_dr``
+(3,) rad, part frame; ``object_dx``, ``object_dy`` m, ``object_dyaw`` rad; ``mu``, the part's
+friction in this trial), ``slip_hold`` (m, from the end of the lift to the end; None if the
+lift was not completed), ``wall_time`` (s; the only key that differs between identical runs).
 
 Clients: each process's one PyBullet world (:func:`sim.world.process_world`, a DIRECT client
 created on first use inside the process), emptied at every trial. Nothing is created at

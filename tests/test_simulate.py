@@ -39,7 +39,6 @@ from sim.simulate import (
     read_grasps,
     select_tasks,
     trial_seed,
-    wilson_interval,
 )
 from sim.trial_log import FORMAT, read_rows, trial_key
 from sim.true_collision import TrueCollision
@@ -421,22 +420,20 @@ def test_plan_noise_needs_the_plans_noise_model(grasps_file, fake, tmp_path):
     assert_user_error(_simulate(bare, tmp_path / "t.jsonl"), "parameters.robustness.mu")
 
 
-def test_wilson_interval_and_rates_per_grasp():
-    # known values (Wilson 1927; Newcombe 1998, Table I): 95 % intervals
-    assert wilson_interval(0, 10) == pytest.approx((0.0, 0.2775), abs=5e-5)
-    assert wilson_interval(5, 10) == pytest.approx((0.2366, 0.7634), abs=5e-5)
-    assert wilson_interval(10, 10) == pytest.approx((0.7225, 1.0), abs=5e-5)
-    assert wilson_interval(81, 263) == pytest.approx((0.2553, 0.3662), abs=5e-5)
-    assert wilson_interval(0, 0) == (0.0, 1.0)
-    with pytest.raises(ValueError):
-        wilson_interval(3, 2)
+def test_rates_per_grasp_with_their_wilson_intervals():
     rows = [{"pose_id": 0, "grasp_id": 1, "p_f": 0.3, "outcome": o}
             for o in ("success", "slipped", "success", "sim_error")]
-    rows += [{"pose_id": 0, "grasp_id": 0, "p_f": 0.9, "outcome": "dropped_in_tug"}]
+    rows += [{"pose_id": 0, "grasp_id": 0, "p_f": 0.9, "outcome": "dropped_in_tug"},
+             {"pose_id": 0, "grasp_id": 2, "p_f": 0.5, "outcome": "sim_error"}]
     rates = grasp_rates(rows)
-    assert [(r["grasp_id"], r["trials"], r["successes"]) for r in rates] == [(0, 1, 0), (1, 3, 2)]
+    assert [(r["grasp_id"], r["trials"], r["successes"], r["p_f"]) for r in rates] == [
+        (0, 1, 0, 0.9), (1, 3, 2, 0.3), (2, 0, 0, 0.5)]
     assert rates[1]["rate"] == pytest.approx(2 / 3)
-    assert (rates[1]["low"], rates[1]["high"]) == wilson_interval(2, 3)
+    # Wilson 95 % for 2 of 3: 0.2077 to 0.9385; 0 of 1: 0 to 0.7935
+    assert (rates[1]["low"], rates[1]["high"]) == pytest.approx((0.2077, 0.9385), abs=1e-4)
+    assert (rates[0]["low"], rates[0]["high"]) == pytest.approx((0.0, 0.7935), abs=1e-4)
+    assert rates[2]["rate"] is None and rates[2]["low"] is None
+    json.dumps(rates, allow_nan=False)
 
 
 def test_the_coacd_threshold_reaches_the_part_body_and_the_rows(grasps_file, tmp_path,

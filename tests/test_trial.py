@@ -485,7 +485,8 @@ def test_fragile_grasps_fail_more_often_under_the_plans_noise_than_robust_ones(v
     """The six grasps of lowest P_F (0.04) of a tau-0 plan against the three of highest P_F
     (0.76-0.88), 18 trials each under half the plan's noise (tugs on)."""
     from sim.perturbation import noise_settings
-    from sim.simulate import trial_seed, wilson_interval
+    from sim.simulate import trial_seed
+    from sim.stats import wilson_interval
 
     body, robustness, pose, ranked = valve_body
     settings = TrialSettings(**{**SETTINGS.to_dict(),

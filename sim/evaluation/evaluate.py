@@ -261,7 +261,8 @@ class _PartEvaluation:
                        workers=self.options.workers, seed=self.options.seed,
                        cache_dir=self.options.cache_dir, density=self.settings.density,
                        coacd_threshold=self.settings.coacd_threshold,
-                       progress=self.options.progress)
+                       progress=self.options.progress,
+                       tug_k=0.0)  # the campaigns' lift-and-hold test until they name theirs
         # the log is in completion order, which varies with the workers: sort, so that sums
         # over trials (the calibration) come out the same to the last bit
         rows = sorted(run.rows, key=lambda r: (r["pose_id"], r["grasp_id"]))
