@@ -32,14 +32,22 @@ from planner.owner.upload import build_package
 from planner.service.collision import CollisionChecker
 from planner.service.plan import PlanParams, plan_grasps
 from sim.body import DEFAULT_THRESHOLD
-from sim.simulate import OUTCOMES, Physics, read_grasps, select_tasks, trial_seed
-from sim.trial_log import FORMAT, read_rows
+from sim.simulate import (
+    OUTCOMES,
+    Physics,
+    grasp_rates,
+    read_grasps,
+    select_tasks,
+    trial_seed,
+)
+from sim.trial_log import FORMAT, read_rows, trial_key
 from sim.true_collision import TrueCollision
 from tests.conftest import REPO
 from tests.helpers import assert_user_error, run_cli
 
 PART = "builtin:connector"
-REQUIRED = ("format", "part", "part_sha256", "grasps_sha256", "pose_id", "grasp_id", "p_f",
+REQUIRED = ("format", "part", "part_sha256", "grasps_sha256", "pose_id", "grasp_id", "repeat",
+            "p_f", "noise", "repeats", "tug_k",
             "method", "outcome", "collides_true_part", "seed", "lift_height", "final_opening",
             "contacts_end", "unstable", "settle_moved", "settle_turned", "wall_time",
             "penetration_pregrasp")
@@ -63,6 +71,13 @@ class FakeSettings:
     shake: bool = False
     approach_distance: float = 0.1
     clearance: float = 0.01
+    tug_k: float = 2.0
+    mu: float = 0.5
+    gripper_translation_sigma: float = 0.0
+    gripper_rotation_sigma: float = 0.0
+    object_translation_sigma: float = 0.0
+    object_rotation_sigma: float = 0.0
+    mu_sigma: float = 0.0
 
 
 def fake_prepare_part_body(part, cache_dir=None, density=1200.0, threshold=0.05, seed=0):
@@ -106,6 +121,9 @@ def fake_run_trial(body, gripper, pose_id, T_table_part, grasp, settings, seed, 
         "settle_turned": float(rng.uniform(0, 1e-2)),
         "wall_time": time.perf_counter() - start,
         "penetration_pregrasp": float(rng.uniform(0, 1e-4)),
+        "settings_seen": [settings.tug_k, settings.mu, settings.gripper_translation_sigma,
+                          settings.gripper_rotation_sigma, settings.object_translation_sigma,
+                          settings.object_rotation_sigma, settings.mu_sigma],
     }
 
 
@@ -176,10 +194,10 @@ def _alive(pid: int) -> bool:
 
 
 def _keyed(rows):
-    """Rows by (pose_id, grasp_id), wall_time left out; asserts no key appears twice."""
+    """Rows by (pose_id, grasp_id, repeat), wall_time left out; asserts no key appears twice."""
     out = {}
     for row in rows:
-        key = (row["pose_id"], row["grasp_id"])
+        key = trial_key(row)
         assert key not in out, f"trial {key} recorded twice"
         out[key] = {k: v for k, v in row.items() if k != "wall_time"}
     return out
@@ -210,7 +228,8 @@ def test_rows_carry_the_required_keys(grasps_file, reference):
     document = json.loads(raw)
     assert set(reference) == _all_tasks(grasps_file) and len(reference) == 6 * 4
     p_f = {(p["pose_id"], g["id"]): g["p_f"] for p in document["poses"] for g in p["grasps"]}
-    for (pose_id, grasp_id), row in reference.items():
+    for (pose_id, grasp_id, repeat), row in reference.items():
+        assert repeat == 0 and row["repeats"] == 1 and row["tug_k"] == 2.0
         assert set(REQUIRED) - {"wall_time"} <= set(row)
         assert row["format"] == FORMAT and row["part"] == "connector"
         assert row["part_sha256"] == part.sha256
@@ -248,12 +267,12 @@ def test_max_grasps_takes_the_top_grasps_of_each_pose(grasps_file, reference, fa
     out = tmp_path / "t.jsonl"
     assert _simulate(grasps_file, out, "--max-grasps", "2").exit_code == 0
     rows = _keyed(read_rows(out))
-    assert set(rows) == {(p, g) for p, g in reference if g < 2}
+    assert set(rows) == {k for k in reference if k[1] < 2}
     assert all(rows[k] == reference[k] for k in rows)
     # raising K on the same log resumes: only the new grasps run
     result = _simulate(grasps_file, out, "--max-grasps", "3")
     assert result.exit_code == 0 and "12 of 18 trials already recorded" in result.stderr
-    assert set(_keyed(read_rows(out))) == {(p, g) for p, g in reference if g < 3}
+    assert set(_keyed(read_rows(out))) == {k for k in reference if k[1] < 3}
 
 
 # ------------------------------------------------------------------------------- resume
@@ -330,6 +349,91 @@ def test_a_log_of_another_run_is_refused(grasps_file, fake, tmp_path):
     assert_user_error(_simulate(grasps_file, out), "line 1", "not a JSON trial row")
     out.write_bytes(before + before)
     assert_user_error(_simulate(grasps_file, out), "a second time")
+
+
+def test_repeats_give_rows_keyed_by_repeat_with_their_own_seeds(grasps_file, reference, fake,
+                                                               tmp_path):
+    out = tmp_path / "t.jsonl"
+    assert _simulate(grasps_file, out, "--max-grasps", "1", "--repeats", "3").exit_code == 0
+    rows = _keyed(read_rows(out))
+    assert set(rows) == {(p, g, r) for p, g, _ in reference if g < 1 for r in range(3)}
+    for (p, g, r), row in rows.items():
+        assert row["seed"] == trial_seed(0, p, g, r) and row["repeats"] == 3
+    # repeat 0 keeps the seed a trial had before repeats: SeedSequence([seed, pose, grasp])
+    assert trial_seed(4, 2, 7) == int(np.random.SeedSequence([4, 2, 7]).generate_state(1)[0])
+    assert len({row["seed"] for row in rows.values()}) == len(rows)
+    # resumable, and a log of another --repeats is refused by name
+    assert "18 of 18 trials already recorded" in _simulate(
+        grasps_file, out, "--max-grasps", "1", "--repeats", "3").stderr
+    assert_user_error(_simulate(grasps_file, out, "--max-grasps", "1", "--repeats", "2"),
+                      "--repeats", "another -o")
+
+
+def test_plan_noise_reaches_the_physics_and_the_rows(grasps_file, fake, tmp_path):
+    robustness = json.loads(Path(grasps_file).read_text())["parameters"]["robustness"]
+    out = tmp_path / "plan.jsonl"
+    assert _simulate(grasps_file, out, "--max-grasps", "1", "--noise", "plan",
+                     "--noise-scale", "0.5", "--mu-sigma", "0.02", "--tug-k", "0").exit_code == 0
+    row = read_rows(out)[0]
+    half = [0.5 * robustness[f"sigma_{name}"] for name in
+            ("gripper_translation", "gripper_rotation", "object_translation", "object_rotation")]
+    assert row["settings_seen"] == [0.0, robustness["mu"], *half, 0.02]
+    assert row["noise"] == {"gripper_translation_sigma": half[0], "gripper_rotation_sigma": half[1],
+                            "object_translation_sigma": half[2], "object_rotation_sigma": half[3],
+                            "mu_sigma": 0.02, "mu": robustness["mu"]}
+    assert row["tug_k"] == 0.0
+    none = tmp_path / "none.jsonl"
+    assert _simulate(grasps_file, none, "--max-grasps", "1", "--gripper-sigma-t", "0.001"
+                     ).exit_code == 0
+    assert read_rows(none)[0]["settings_seen"] == [2.0, 0.5, 0.001, 0.0, 0.0, 0.0, 0.0]
+    base = ["--max-grasps", "1", "--noise", "plan", "--mu-sigma", "0.02"]
+    assert "6 of 6 trials already recorded" in _simulate(
+        grasps_file, out, *base, "--noise-scale", "0.5", "--tug-k", "0").stderr
+    for changed, named in ((["--noise-scale", "0.6", "--tug-k", "0"], "--noise-scale"),
+                           (["--noise-scale", "0.5", "--tug-k", "1"], "--tug-k"),
+                           (["--noise-scale", "0.5"], "--tug-k")):
+        assert_user_error(_simulate(grasps_file, out, *base, *changed), named, "another -o")
+
+
+@pytest.mark.parametrize("options, named", [
+    (["--repeats", "0"], "--repeats"), (["--noise", "plan", "--noise-scale", "-1"], "--noise-scale"),
+    (["--noise-scale", "0.5"], "--noise plan"), (["--gripper-sigma-t", "-0.001"], "--gripper-sigma-t"),
+    (["--mu-sigma", "nan"], "--mu-sigma"), (["--tug-k", "-1"], "--tug-k"),
+    (["--noise", "sometimes"], "--noise")])
+def test_bad_noise_options_are_one_line_errors_and_write_nothing(grasps_file, fake, tmp_path,
+                                                                 options, named):
+    out = tmp_path / "t.jsonl"
+    assert_user_error(_simulate(grasps_file, out, *options), named)
+    assert not out.exists()
+
+
+def test_plan_noise_needs_the_plans_noise_model(grasps_file, fake, tmp_path):
+    document = json.loads(Path(grasps_file).read_text())
+    del document["parameters"]["robustness"]
+    bare = tmp_path / "bare.json"
+    write_json_atomic(bare, document)
+    assert _simulate(bare, tmp_path / "none.jsonl", "--max-grasps", "1").exit_code == 0
+    assert_user_error(_simulate(bare, tmp_path / "t.jsonl", "--noise", "plan"),
+                      "records no parameters.robustness", "--noise none")
+    document["parameters"]["robustness"] = {"mu": -1}
+    write_json_atomic(bare, document)
+    assert_user_error(_simulate(bare, tmp_path / "t.jsonl"), "parameters.robustness.mu")
+
+
+def test_rates_per_grasp_with_their_wilson_intervals():
+    rows = [{"pose_id": 0, "grasp_id": 1, "p_f": 0.3, "outcome": o}
+            for o in ("success", "slipped", "success", "sim_error")]
+    rows += [{"pose_id": 0, "grasp_id": 0, "p_f": 0.9, "outcome": "dropped_in_tug"},
+             {"pose_id": 0, "grasp_id": 2, "p_f": 0.5, "outcome": "sim_error"}]
+    rates = grasp_rates(rows)
+    assert [(r["grasp_id"], r["trials"], r["successes"], r["p_f"]) for r in rates] == [
+        (0, 1, 0, 0.9), (1, 3, 2, 0.3), (2, 0, 0, 0.5)]
+    assert rates[1]["rate"] == pytest.approx(2 / 3)
+    # Wilson 95 % for 2 of 3: 0.2077 to 0.9385; 0 of 1: 0 to 0.7935
+    assert (rates[1]["low"], rates[1]["high"]) == pytest.approx((0.2077, 0.9385), abs=1e-4)
+    assert (rates[0]["low"], rates[0]["high"]) == pytest.approx((0.0, 0.7935), abs=1e-4)
+    assert rates[2]["rate"] is None and rates[2]["low"] is None
+    json.dumps(rates, allow_nan=False)
 
 
 def test_the_coacd_threshold_reaches_the_part_body_and_the_rows(grasps_file, tmp_path,
@@ -425,7 +529,7 @@ def test_collides_true_part_for_a_grasp_moved_into_the_part(grasps_file, fake, t
     out = tmp_path / "t.jsonl"
     assert _simulate(moved, out, "--max-grasps", "2").exit_code == 0
     flags = {k: r["collides_true_part"] for k, r in _keyed(read_rows(out)).items()}
-    assert flags.pop((0, 0)) is True
+    assert flags.pop((0, 0, 0)) is True
     assert len(flags) == 11 and not any(flags.values())
 
 
@@ -498,6 +602,14 @@ def test_real_physics_rows_do_not_depend_on_the_workers(real_box, tmp_path):
     result = _real(spec, grasps, two, cache, "--workers", "2")
     assert result.exit_code == 0, result.stderr
     assert _keyed(read_rows(two)) == _keyed(rows)
+    # under the plan's noise, several trials per grasp: the same rows with 1 or 2 workers
+    noisy = ("--noise", "plan", "--noise-scale", "0.5", "--repeats", "2")
+    one, two = tmp_path / "noisy1.jsonl", tmp_path / "noisy2.jsonl"
+    assert _real(spec, grasps, one, cache, *noisy, k=1).exit_code == 0
+    assert _real(spec, grasps, two, cache, *noisy, "--workers", "2", k=1).exit_code == 0
+    rows = _keyed(read_rows(one))
+    assert rows == _keyed(read_rows(two)) and len(rows) == 2 * len(poses)
+    assert len({tuple(r["gripper_dx"]) for r in rows.values()}) == len(rows)  # all drawn
 
 
 def test_real_physics_resumes_after_sigkill(real_box, tmp_path):
@@ -525,7 +637,7 @@ def test_real_physics_a_grasp_through_the_part(real_box, tmp_path):
     spec, _, moved, cache = real_box
     out = tmp_path / "t.jsonl"
     assert _real(spec, moved, out, cache, k=1).exit_code == 0
-    row = _keyed(read_rows(out))[0, 0]
+    row = _keyed(read_rows(out))[0, 0, 0]
     assert row["collides_true_part"] is True
     assert row["outcome"] == "approach_collision_part", row
 
