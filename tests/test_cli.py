@@ -172,7 +172,8 @@ def test_the_demo_report_explains_its_numbers(demo):
     assert "Masking costs coverage with delete, bbox, hull" in html
     assert "convex decomposition (coacd, threshold 0.02)" in html  # why approach collisions
     assert "Right: the hull upload package" in html and "of the unmasked plan" in html  # Fig. 7
-    assert "does not hold" not in html
+    for finding in demo["metrics"]["findings"].values():  # Table I's three, each explained
+        assert f"{finding['claim']}: holds" in html
     assert "coverage never increases with privacy (locating_block" in html
 
 
@@ -181,7 +182,7 @@ def test_the_demo_report_explains_its_numbers(demo):
     (["--part", "nosuch"], "nosuch"),
     (["--n", "0"], "--n"),
     (["--sim-grasps", "-1"], "--sim-grasps"),
-    (["--workers", "100000"], "--workers"),
+    (["--workers", "0"], "--workers"),
 ])
 def test_demo_refuses_bad_parameters_before_writing_anything(tmp_path, args, fragment):
     out = tmp_path / "demo"

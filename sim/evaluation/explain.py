@@ -217,9 +217,15 @@ def curve_findings(metrics: Mapping) -> list[dict]:
         holds = _monotone(points)
         inexact = [p["tau"] for p in points if not p.get("exact", True)]
         first, last = points[0], points[-1]
-        why = ("a higher tau keeps a subset of the grasps of the same candidate order."
-               if holds else "the plans at some tau were derived from too short a tau = 0 "
-               f"plan (inexact at tau {', '.join(f'{t:g}' for t in inexact)}).")
+        if holds:
+            why = "a higher tau keeps a subset of the grasps of the same candidate order."
+        elif inexact:
+            why = ("the plans at some tau were derived from too short a tau = 0 plan (inexact "
+                   f"at tau {', '.join(f'{t:g}' for t in inexact)}).")
+        else:
+            why = (f"each plan is the first n = {n} candidates above its tau, and where more "
+                   "than n pass, a higher tau reaches further down the candidate order: the "
+                   "plans are nested only when n exceeds the candidates that pass.")
         out.append({"claim": f"coverage never increases with the robustness threshold "
                              f"({series['part']}, {series['method']})",
                     "holds": holds,
