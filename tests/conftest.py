@@ -93,6 +93,12 @@ def pytest_terminal_summary(terminalreporter, exitstatus, config) -> None:
 
 @pytest.fixture(scope="session")
 def coacd_cache(tmp_path_factory) -> Path:
-    """One coacd cache for the whole session: each part is decomposed once, never into the
-    user's ~/.cache."""
-    return tmp_path_factory.mktemp("coacd-cache")
+    """One coacd cache for the whole run (shared by pytest-xdist's workers: an entry is complete
+    once its manifest is written, and concurrent writers write the same bytes atomically), so
+    each part is decomposed about once, never into the user's ~/.cache."""
+    root = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):  # one cache for all the workers of the run
+        root = root.parent
+    path = root / "coacd-cache"
+    path.mkdir(exist_ok=True)
+    return path

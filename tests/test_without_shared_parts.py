@@ -28,7 +28,7 @@ def _pytest(parts, *args, require: bool = False) -> subprocess.CompletedProcess:
     env["PPGP_SHARED_PARTS"] = str(parts)
     if require:
         env[REQUIRE_ENV] = "1"
-    return subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", *args],
+    return subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-n", "0", *args],
                           cwd=REPO, env=env, capture_output=True, text=True)
 
 
