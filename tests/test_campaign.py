@@ -53,6 +53,19 @@ def test_a_campaign_is_read_with_its_defaults_and_paths_relative_to_it(tmp_path)
     assert b.units == "auto" and b.path == "builtin:flange"
 
 
+def test_the_calibration_keys_are_read_and_default_to_a_real_campaign(tmp_path):
+    text = GOOD.replace("tau = 0.2\n", "tau = 0.2\nnoise = 'none'\nrepeats = 3\ntug_k = 1\n"
+                        "calibration_per_bin = 0\ncalibration_min_prob = 0.25\n")
+    s = read_campaign(_write(tmp_path, text)).settings
+    assert (s.noise, s.repeats, s.tug_k, s.calibration_per_bin, s.calibration_min_prob) == (
+        "none", 3, 1.0, 0, 0.25)
+    assert isinstance(s.tug_k, float)
+    d = Settings()
+    assert (d.noise, d.noise_scale, d.repeats, d.tug_k, d.calibration_per_bin,
+            d.calibration_bins, d.calibration_min_prob, d.sim_noise) == (
+        "plan", 0.25, 5, 2.0, 5, 10, None, False)
+
+
 def test_overrides_replace_only_what_is_given(tmp_path):
     campaign = read_campaign(_write(tmp_path, GOOD)).with_overrides(n=7, sim_grasps=None)
     assert campaign.settings.n == 7 and campaign.settings.sim_grasps == 4
@@ -82,6 +95,16 @@ def test_the_one_part_form_names_the_part_after_its_file(tmp_path, monkeypatch):
     ("[defaults]\nspeed=3\n[[part]]\nname='a'\nfile='a'\nlabels=['l']\n", "unknown key 'speed'"),
     ("[[part]]\nname='a'\nfile='a'\nlabels=['l']\n[[part]]\nname='a'\nfile='b'\nlabels=['l']\n",
      "two parts are named 'a'"),
+    ("[defaults]\nnoise='gaussian'\n[[part]]\nname='a'\nfile='a'\nlabels=['l']\n", "noise = 'gaussian'"),
+    ("[defaults]\nnoise_scale=-1\n[[part]]\nname='a'\nfile='a'\nlabels=['l']\n", "noise_scale = -1"),
+    ("[defaults]\nrepeats=0\n[[part]]\nname='a'\nfile='a'\nlabels=['l']\n", "repeats = 0"),
+    ("[defaults]\nrepeats=2.5\n[[part]]\nname='a'\nfile='a'\nlabels=['l']\n", "repeats = 2.5"),
+    ("[defaults]\ntug_k=-2\n[[part]]\nname='a'\nfile='a'\nlabels=['l']\n", "tug_k = -2.0"),
+    ("[defaults]\ncalibration_per_bin=-1\n[[part]]\nname='a'\nfile='a'\nlabels=['l']\n", "calibration_per_bin = -1"),
+    ("[defaults]\ncalibration_bins=0\n[[part]]\nname='a'\nfile='a'\nlabels=['l']\n", "calibration_bins = 0"),
+    ("[defaults]\ncalibration_min_prob=0\n[[part]]\nname='a'\nfile='a'\nlabels=['l']\n", "calibration_min_prob = 0"),
+    ("[defaults]\ncalibration_min_prob=1.5\n[[part]]\nname='a'\nfile='a'\nlabels=['l']\n", "calibration_min_prob = 1.5"),
+    ("[defaults]\nsim_noise='yes'\n[[part]]\nname='a'\nfile='a'\nlabels=['l']\n", "sim_noise = 'yes'"),
     ("name = [\n", "not valid TOML"),
     ("[[part]]\nname='a'\nfile='builtin:flange'\nfeatures=['bolt_circle']\n",
      "features must be a list of labels, each a list of feature names"),

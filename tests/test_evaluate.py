@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import csv
 import json
 
+import numpy as np
 import pytest
 
+from sim.evaluation.calibration import bin_index
 from sim.evaluation.evaluate import TAUS, UNMASKED
 from tests.conftest import REPO
 from tests.helpers import assert_user_error, run_cli
@@ -49,6 +52,7 @@ def test_a_rerun_reuses_the_stages_and_gives_the_same_bytes(campaign):
     assert campaign["executable_reused"]
     assert campaign["rerun_bytes"] == (campaign["metrics_bytes"],) * 2
     for name in ("index.html", "summary.md", "table1.csv", "per_part.csv", "calibration.csv",
+                 "calibration_grasps.csv",
                  "figure7_flange.png", "figure6_privacy.png", "figure6_robustness.png",
                  "calibration.png", "timings.json"):
         assert (report / name).is_file(), name
@@ -82,7 +86,58 @@ def test_supersets_never_collide_with_the_true_part_and_coverage_is_a_fraction(c
     assert check["max_abs_difference"] == max(p["executable_sample_stability"]
                                               for p in m["per_part"])
     trials = sum(row["trials"] for part in m["per_part"] for row in part["methods"].values())
-    assert m["calibration"]["trials"] == trials
+    assert m["calibration"]["top_k"]["trials"] == trials
+
+
+def _calibration_rows(work, part: str, method: str) -> list[dict]:
+    path = work / part / f"{method}.calibration.trials.jsonl"
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
+def _bins(p_f) -> list[int]:
+    return sorted(bin_index(np.array(p_f, dtype=float), np.arange(6) / 5).tolist())
+
+
+def test_the_calibration_set_covers_every_p_f_bin_under_noise(campaign):
+    m, work = campaign["metrics"], campaign["report"] / "work"
+    s = m["calibration"]["set"]
+    assert (s["per_bin"], s["bins"], s["repeats"], s["noise"]) == (1, 5, 2, "plan")
+    total = 0
+    for part in m["per_part"]:
+        for method in (UNMASKED, *METHODS):
+            plan = json.loads((work / part["name"] / f"tau0.{method}.grasps.json").read_text())
+            pose = next(p for p in plan["poses"] if p["pose_id"] == part["top_pose"])
+            bins_planned = set(_bins([g["p_f"] for g in pose["grasps"]]))
+            rows = [r for r in _calibration_rows(work, part["name"], method)
+                    if r["pose_id"] == part["top_pose"]]
+            grasps = {r["grasp_id"]: r["p_f"] for r in rows}
+            # one grasp from every bin that has grasps, two perturbed trials each
+            assert _bins(list(grasps.values())) == sorted(bins_planned)
+            assert len(rows) == 2 * len(grasps)
+            assert all(r["tug_k"] == 2.0 and r["noise"]["gripper_translation_sigma"] > 0
+                       for r in rows)
+            assert all(any(r["gripper_dx"]) and r["mu"] != 0.5 for r in rows)
+            report = m["calibration"]["methods"][method]
+            total += len(rows)
+    pooled = m["calibration"]["pooled"]
+    assert pooled["trials"] == total == sum(r["trials"] for r in m["calibration"]["methods"]
+                                            .values())
+    lift = pooled["lift_rate"]
+    assert lift["lo"] <= lift["value"] == pooled["successes"] / pooled["trials"] <= lift["hi"]
+    for key in ("auc", "auc_within_part", "spearman", "brier_trials", "brier_rates"):
+        assert set(pooled[key]) == {"value", "lo", "hi", "ceiling"}
+    assert [p["part"] for p in pooled["per_part"]] == ["flange", "valve_body"]
+    causes = pooled["causes"]
+    assert causes["failures"] == pooled["trials"] - pooled["successes"] - pooled["sim_errors"]
+    assert sum(c["count"] for c in causes["outcomes"].values()) == causes["failures"]
+    assert report["causes"]["not_modelled"]["outcomes"] == ["approach_collision_part",
+                                                            "approach_collision_table"]
+    text = (campaign["report"] / "summary.md").read_text()
+    assert f"P_F's pooled AUC {pooled['auc']['value']:.2f}" in text
+    with open(campaign["report"] / "calibration_grasps.csv") as handle:
+        rates = list(csv.DictReader(handle))
+    assert len(rates) == pooled["grasps"]
+    assert sum(int(r["trials"]) for r in rates) == pooled["trials"] - pooled["sim_errors"]
 
 
 def test_figure6_series_follow_the_nested_labels_and_tau(campaign):
@@ -124,7 +179,8 @@ def test_the_one_part_form_runs_and_refuses_labels_of_another_part(tmp_path, coa
     made = run_cli("label", "builtin:flange", "--feature", "bolt_circle", "-o", labels)
     assert made.exit_code == 0, made.stderr
     result = run_cli("evaluate", "--part", "builtin:flange", "--units", "m", "--labels", labels,
-                     "--n", "20", "--sim-grasps", "1", "--cache", coacd_cache,
+                     "--n", "20", "--sim-grasps", "1", "--calibration-per-bin", "0",
+                     "--cache", coacd_cache,
                      "-o", tmp_path / "one")
     assert result.exit_code == 0, result.stderr
     m = json.loads((tmp_path / "one" / "metrics.json").read_text())
@@ -133,6 +189,8 @@ def test_the_one_part_form_runs_and_refuses_labels_of_another_part(tmp_path, coa
     assert part["name"] == "flange" and part["file"] == "builtin:flange"
     assert all(0 < row["grasps"] <= 20 and row["trials"] == 1 for row in part["methods"].values())
     assert m["figure6"] == {"privacy_coverage": [], "robustness_coverage": []}  # one label
+    assert m["calibration"]["pooled"] is None and m["calibration"]["set"]["per_bin"] == 0
+    assert not (tmp_path / "one" / "calibration_grasps.csv").exists()
     assert not (tmp_path / "one" / "figure6_privacy.png").exists()
     assert_user_error(run_cli("evaluate", "--part", "builtin:valve_body", "--labels", labels,
                               "-o", tmp_path / "two"), "another part")

@@ -10,6 +10,7 @@ from urllib.parse import unquote
 
 import pytest
 
+from sim.evaluation.calibration_set import calibration_metrics
 from sim.evaluation.figures import reliability_png
 from sim.evaluation.report import write_report
 
@@ -61,7 +62,9 @@ def _metrics() -> dict:
                    for m, (cov, pct, sim, lift) in OURS.items()},
         "per_part": parts,
         "figure6": {"privacy_coverage": [], "robustness_coverage": []},
-        "calibration": {"trials": 16, "positives": 12, "brier": 0.1875, "roc_auc": 0.5, "bins": bins},
+        "calibration": {"set": None, "pooled": None, "methods": {},
+                        "top_k": {"trials": 16, "positives": 12, "brier": 0.1875, "roc_auc": 0.5,
+                                  "bins": bins}},
         "figures": {"figure6_privacy": "figure6_privacy.png",
                     "figure6_robustness": "figure6_robustness.png",
                     "calibration": "calibration.png",
@@ -83,7 +86,7 @@ TIMINGS = {"format": "ppgp.timings/1",
 def figure(tmp_path_factory):
     """A real calibration PNG, copied into report folders as the one rendered figure."""
     path = tmp_path_factory.mktemp("fig") / "calibration.png"
-    reliability_png(_metrics()["calibration"], path, dpi=30)
+    reliability_png(_metrics()["calibration"]["top_k"], path, dpi=30)
     return path
 
 
@@ -174,7 +177,48 @@ def test_summary_puts_the_paper_beside_ours(tmp_path, figure):
     assert "![" in text and "(calibration.png)" in text and "figure6_privacy.png" not in text
     assert ("- deleting lets planned grasps collide: holds. 12.5 % collide (paper: 6.9 %). Why: "
             "the planner saw a hole where the private zone is and planned through it.") in lines
-    assert "Brier score 0.1875" in text
+    assert "Brier 0.1875" in text and "No calibration set" in text
+
+
+def _calibration_rows() -> list[dict]:
+    """Trials of a calibration set: P_F 0.05..0.95 on two parts, four trials a grasp, the
+    higher-P_F grasps succeeding more often, failures mostly approach collisions."""
+    rows = []
+    for part in ("alpha_part", "beta_part"):
+        for grasp in range(10):
+            for repeat in range(4):
+                p_f = 0.05 + 0.1 * grasp
+                success = repeat < round(4 * p_f)
+                outcome = "success" if success else (
+                    "approach_collision_part" if repeat % 2 else "dropped_in_lift")
+                rows.append({"part": part, "method": "hull", "pose_id": 0, "grasp_id": grasp,
+                             "repeat": repeat, "p_f": p_f, "outcome": outcome})
+    return rows
+
+
+def test_the_calibration_section_states_the_set_with_intervals_and_ceilings(tmp_path, figure):
+    rows = _calibration_rows()
+    metrics = _metrics()
+    metrics["calibration"].update(calibration_metrics(rows, ["hull"], 0, 10), set={
+        "per_bin": 1, "bins": 10, "min_prob": None, "noise": "plan", "noise_scale": 0.25,
+        "repeats": 4, "tug_k": 2.0, "sim_noise": False})
+    folder = tmp_path / "report"
+    folder.mkdir()
+    write_report(folder, metrics)
+    text = (folder / "summary.md").read_text()
+    pooled = metrics["calibration"]["pooled"]
+    auc, ceiling = pooled["auc"], pooled["auc"]["ceiling"]
+    assert auc["value"] > 0.8  # success rises with P_F
+    assert (f"P_F's pooled AUC {auc['value']:.2f} [{auc['lo']:.2f}, {auc['hi']:.2f}] against a "
+            f"ceiling of {ceiling['mean']:.2f} [{ceiling['lo']:.2f}, {ceiling['hi']:.2f}]") in text
+    causes = pooled["causes"]
+    assert causes["failures"] == sum(r["outcome"] != "success" for r in rows)
+    assert (f"{causes['not_modelled']['count']} of the {causes['failures']} failures" in text
+            and "approach collisions, which P_F does not model" in text)
+    bins = _rows(folder / "calibration.csv")
+    assert [int(b["count"]) for b in bins] == [8] * 10
+    assert all(float(b["success_lo"]) <= float(b["success_rate"]) <= float(b["success_hi"])
+               for b in bins)
 
 
 def test_same_metrics_same_bytes_and_timings_only_when_given(tmp_path, figure):

@@ -93,10 +93,10 @@ def demo_command(part_name, gripper, n, sim_grasps, workers, seed, cache_dir, fo
                    for k in range(1, len(labels) + 1)]
     # the measurements that show the trade-off are all on the most probable pose, so that is
     # the only pose planned (min_prob = its probability: planning each further pose costs as
-    # much again)
+    # much again); no calibration set (hundreds of noisy trials: 'ppgp evaluate' measures it)
     campaign = one_part_campaign(spec, "m", [str(p) for p in label_files]).with_overrides(
         n=n, sim_grasps=sim_grasps, gripper=gripper, executable_sample=EXECUTABLE_SAMPLE,
-        min_prob=poses[0].probability)
+        min_prob=poses[0].probability, calibration_per_bin=0)
 
     write_json_atomic(out / "poses.json", poses_document(part, poses, 0.01))
     size = " x ".join(f"{e * 1000:.1f}" for e in part.mesh.extents)

@@ -26,14 +26,19 @@ from sim.simulate import WorkerCrashed
 @click.option("--sim-grasps", type=click.IntRange(min=1), default=None,
               help="Top grasps of the top pose simulated per method  [default: the "
                    "campaign's, else 20].")
+@click.option("--calibration-per-bin", type=click.IntRange(min=0), default=None,
+              help="Grasps per P_F bin of the calibration set, per method and part (0: no "
+                   "calibration set)  [default: the campaign's, else 5].")
+@click.option("--repeats", type=click.IntRange(min=1), default=None,
+              help="Trials per grasp of the calibration set  [default: the campaign's, else 5].")
 @click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True,
               help="Processes for planning and simulation (results do not depend on it).")
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
 @cache_option
 @click.option("-o", "--output", type=click.Path(file_okay=False), required=True,
               help="Report folder (resumed if it holds an earlier run of the same campaign).")
-def evaluate_command(campaign_file, part, units, labels, n, sim_grasps, workers, seed,
-                     cache_dir, output):
+def evaluate_command(campaign_file, part, units, labels, n, sim_grasps, calibration_per_bin,
+                     repeats, workers, seed, cache_dir, output):
     """Evaluate masking on parts: plan on each masked package, measure coverage against the
     true part's executable grasps, collisions with the true mesh and lift success in
     simulation, and write Table I, Figures 6-7, calibration and a report to OUTPUT.
@@ -47,7 +52,8 @@ def evaluate_command(campaign_file, part, units, labels, n, sim_grasps, workers,
         raise click.UsageError("--labels goes with --part; a campaign lists its own labels")
     campaign = (read_campaign(campaign_file) if campaign_file is not None
                 else one_part_campaign(part, units, list(labels)))
-    campaign = campaign.with_overrides(n=n, sim_grasps=sim_grasps)
+    campaign = campaign.with_overrides(n=n, sim_grasps=sim_grasps,
+                                       calibration_per_bin=calibration_per_bin, repeats=repeats)
     with progress_bar("trials", "trial") as progress:
         options = RunOptions(seed=seed, workers=workers, cache_dir=cache_dir, say=say,
                              progress=progress)

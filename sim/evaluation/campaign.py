@@ -15,6 +15,16 @@ A campaign is a TOML file (``ppgp evaluate CAMPAIGN.toml``)::
     shake = false                     # the shake tier of every trial
     density = 1200.0                  # kg/m^3 of the true part body
     coacd_threshold = 0.02            # of the true part body (sim.body.DEFAULT_THRESHOLD)
+    # the calibration set: a P_F-stratified sample per method and part, simulated under noise
+    noise = "plan"                    # "plan": the plan's noise model; "none": nominal grasps
+    noise_scale = 0.25                # times the plan's sigmas (noise "plan" only)
+    repeats = 5                       # perturbed trials per grasp
+    tug_k = 2.0                       # tugs of k m g after the hold (0: lift and hold only)
+    calibration_per_bin = 5           # grasps per P_F bin, per method and part (0: no set)
+    calibration_bins = 10             # equal P_F bins on [0, 1]
+    calibration_min_prob = 0.2        # and every pose this probable (left out: top pose only)
+    sim_noise = false                 # true: the Table I top-K runs under the same noise,
+                                      # repeats and tug_k (default: nominal, lift and hold)
 
     [[part]]
     name = "gello_franka_l6"          # unique; names the part's folder in the report
@@ -33,6 +43,18 @@ union of its features' faces, made from the part when the campaign loads. A buil
 triangulation changes with the manifold3d version, and a label file records face indices and
 the part's hash, so label files of built-in parts would hold for one version only; features
 hold for all.
+
+The calibration set (``ppgp evaluate``'s measure of whether P_F tells robust grasps from
+fragile ones): per method and part, up to ``calibration_per_bin`` grasps drawn uniformly from
+each of ``calibration_bins`` P_F bins of the method's tau = 0 plan (``executable_sample``
+grasps per pose), on the most probable pose and every pose with probability at least
+``calibration_min_prob``, each simulated ``repeats`` times under the execution noise
+``noise`` / ``noise_scale`` with tugs ``tug_k``. The defaults are those of a real campaign:
+at the plan's full sigmas (5 mm, 0.1 rad) 72-99 % of the failures are approach collisions and
+few grasps lift (flange 5 %, valve_body 21 %), which leaves nothing to rank; at 0.25 times
+them the lift rates are informative (0.33 and 0.64; docs/physics.md "Execution noise"); 5
+repeats give each grasp a rate, and k = 2 is the tug that separates held from pivoting grasps.
+The Table I top-K simulation stays the nominal lift-and-hold test unless ``sim_noise``.
 
 Paths are relative to the campaign file's folder. A part with several labels is a nested
 study (paper Fig. 6): its Table I entry uses the first (smallest) label, and it gets the
@@ -56,6 +78,8 @@ from planner.owner.masking import METHODS
 from planner.owner.part import BUILTIN_PREFIX, Part
 from planner.validate import check_bool, check_int, check_real
 from sim.body import DEFAULT_DENSITY, DEFAULT_THRESHOLD
+from sim.perturbation import NOISE_MODES
+from sim.simulate import MAX_REPEATS, MAX_TUG_K
 
 UNITS = ("auto", "m", "cm", "mm", "in")
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
@@ -117,6 +141,16 @@ class Settings:
     shake: bool = False
     density: float = DEFAULT_DENSITY
     coacd_threshold: float = DEFAULT_THRESHOLD
+    # the calibration set's trials (module docstring) and their sample
+    noise: str = "plan"
+    noise_scale: float = 0.25
+    repeats: int = 5
+    tug_k: float = 2.0
+    # calibration_min_prob None: the most probable pose only
+    calibration_per_bin: int = 5
+    calibration_bins: int = 10
+    calibration_min_prob: float | None = None
+    sim_noise: bool = False
 
     def __post_init__(self) -> None:
         def bad(key: str, why: str):
@@ -137,6 +171,25 @@ class Settings:
                    low_open=True)
         check_real(self.coacd_threshold, "campaign [defaults] coacd_threshold =",
                    "the coacd threshold", 0.0, 1.0, low_open=True, hint="e.g. 0.02")
+        if self.noise not in NOISE_MODES:
+            bad("noise", 'give "plan" (the noise model the plan records) or "none" (the '
+                         "nominal grasp)")
+        check_real(self.noise_scale, "campaign [defaults] noise_scale =",
+                   "the factor on the plan's sigmas", 0.0, hint="e.g. 0.25")
+        check_int(self.repeats, "campaign [defaults] repeats =", "the trials per grasp", 1,
+                  MAX_REPEATS, hint="e.g. 5")
+        check_real(self.tug_k, "campaign [defaults] tug_k =",
+                   "the tug force in weights of the part", 0.0, MAX_TUG_K,
+                   hint="0 for no tugs, e.g. 2")
+        check_int(self.calibration_per_bin, "campaign [defaults] calibration_per_bin =",
+                  "the grasps per P_F bin", 0, hint="0 for no calibration set, e.g. 5")
+        check_int(self.calibration_bins, "campaign [defaults] calibration_bins =",
+                  "the P_F bins", 1, 100, hint="e.g. 10")
+        if self.calibration_min_prob is not None:
+            check_real(self.calibration_min_prob, "campaign [defaults] calibration_min_prob =",
+                       "the pose probability", 0.0, 1.0, low_open=True,
+                       hint="leave it out for the most probable pose only")
+        check_bool(self.sim_noise, "campaign [defaults] sim_noise =")
 
     def to_dict(self) -> dict:
         return {f.name: (list(v) if isinstance(v := getattr(self, f.name), tuple) else v)
@@ -233,7 +286,7 @@ def _settings(raw: Any) -> Settings:
             raise PpgpError("campaign [defaults] methods must be a list, e.g. "
                             '["delete", "bbox", "hull"]')
         values["methods"] = tuple(values["methods"])
-    for key in ("density", "coacd_threshold"):
+    for key in ("density", "coacd_threshold", "noise_scale", "tug_k", "calibration_min_prob"):
         if isinstance(values.get(key), int) and not isinstance(values[key], bool):
             values[key] = float(values[key])
     return Settings(**values)

@@ -18,6 +18,17 @@ Per part (:func:`evaluate_part`), on the owner's side with the TRUE part at hand
    first label's hull mask (alpha(Gamma_tau, E at tau = 0) for tau = 0, 0.05, ..., 1, each
    plan derived exactly from one tau = 0 plan, :func:`~sim.evaluation.executable.plan_at_tau`).
 
+5. The calibration set (unless ``calibration_per_bin`` is 0), per method (the unmasked
+   baseline included): the method's tau = 0 plan (``tau0.<method>.grasps.json``,
+   ``executable_sample`` grasps per pose: for the unmasked part the executable set's own plan,
+   for a mask one plan of the calibration poses, which Figure 6 sweeps too for hull), up to
+   ``calibration_per_bin`` grasps drawn from every P_F bin of each calibration pose
+   (:mod:`sim.evaluation.calibration_set`), simulated ``repeats`` times each under the
+   campaign's ``noise``, ``noise_scale`` and ``tug_k`` into
+   ``<method>.calibration.trials.jsonl`` (resumed); metrics.json ``calibration`` holds the
+   statistics of P_F over these trials, per method and pooled, and ``calibration_grasps.csv``
+   the per-grasp rates.
+
 Files under ``report/work/<part>/``: ``<method>.ppgp`` (the upload package),
 ``<method>.grasps.json`` (the plan; reused when it holds a plan of the same package, gripper
 and parameters), ``<method>.trials.jsonl`` (the trial log, resumed), the stage results of
@@ -53,6 +64,8 @@ from planner.owner.upload import build_package
 from planner.package import UploadPackage, package_sha256, write_package
 from planner.roles import ROLE_PUBLIC
 from planner.service.plan import PlanParams, plan_grasps
+from sim.evaluation.calibration_set import RATE_FIELDS, calibration_metrics, grasp_rate_rows, select
+from sim.evaluation.calibration_figure import reliability_report_png
 from sim.evaluation.campaign import Campaign, PartEntry, Settings
 from sim.evaluation.executable import (
     GraspArrays,
@@ -71,7 +84,7 @@ from sim.evaluation.figures import (
     robustness_coverage_png,
 )
 from sim.evaluation.metrics import PAPER_TABLE1, calibration, findings, method_summary, table1
-from sim.evaluation.report import write_report
+from sim.evaluation.report import write_csv_atomic, write_report
 from sim.simulate import read_grasps, simulate, summary_of
 from sim.true_collision import TrueCollision
 
@@ -82,6 +95,9 @@ UNMASKED = "unmasked"
 TAUS = tuple(round(0.05 * k, 2) for k in range(21))
 """Robustness thresholds of the robustness-coverage curve (paper Fig. 6)."""
 FIGURE7_GRASPS = 50
+TAU0 = "tau0"
+"""Prefix of the tau = 0 plans (``tau0.<method>.grasps.json``) the calibration set is drawn
+from."""
 MAX_FACES = 1_000_000
 
 
@@ -102,12 +118,14 @@ class RunOptions:
 class PartRun:
     """What :func:`evaluate_part` returns: the part's ``metrics`` (its ``per_part`` entry),
     ``seconds`` per method and stage, ``trials`` (p_f, success) pairs of every simulated
-    trial, the ``figure6`` series (None unless the part is nested), the two ``figure7``
+    Table I trial, ``calibration_rows`` the calibration set's trial rows (each with
+    ``method``; in method, pose, grasp, repeat order), the ``figure6`` series (None unless the part is nested), the two ``figure7``
     views and ``figure7_method``, the method whose package and plan the right view shows."""
 
     metrics: dict
     seconds: dict
     trials: list
+    calibration_rows: list
     figure6: dict | None
     figure7: tuple
     figure7_method: str
@@ -187,16 +205,31 @@ class _PartEvaluation:
                                                 self.settings.min_prob)
         return self._packages[key]
 
+    def tau0_params(self, method: str) -> PlanParams:
+        """The tau = 0 plan of ``method`` (``executable_sample`` grasps per pose): for the
+        unmasked part the executable set's plan (every pose, its own seed); for a mask the
+        plan of the poses a calibration set is drawn on (:meth:`calibration_poses`), which is
+        also the plan Figure 6 sweeps for hull (its top pose). A candidate's P_F depends on
+        the seed only, so leaving poses out changes nothing on the poses planned."""
+        if method == UNMASKED:
+            return self.params(n=self.settings.executable_sample, tau=0.0,
+                               seed=e_seed(self.options.seed))
+        top = max(p.probability for p in self.package(UNMASKED, None).poses)
+        low = top if self.settings.calibration_min_prob is None else min(
+            top, self.settings.calibration_min_prob)
+        low = max(self.settings.min_prob, low) if low < 1.0 else self.settings.min_prob
+        return self.params(tau=0.0, n=self.settings.executable_sample, min_prob=low)
+
     def _executable_set(self) -> dict[int, GraspArrays]:
         package = self.package(UNMASKED, None)
-        params = self.params(n=self.settings.executable_sample, tau=0.0,
-                             seed=e_seed(self.options.seed))
+        params = self.tau0_params(UNMASKED)
         inputs = {"package": package_sha256(package), "gripper": self.gripper.to_dict(),
                   "parameters": params.to_dict()}
         self.say(f"executable set sample (up to {params.n} grasps per pose, tau = 0)")
 
-        def compute():
-            doc = plan_grasps(package, self.gripper, params, workers=self.options.workers)
+        def compute():  # the plan is kept: the unmasked calibration set is drawn from it
+            doc, _, _ = _plan(self.folder, f"{TAU0}.{UNMASKED}", package, self.gripper, params,
+                              self.options.workers)
             return {str(k): v.to_dict() for k, v in pose_arrays(doc).items()}
 
         result = self.store.run("executable", inputs, compute)
@@ -250,23 +283,61 @@ class _PartEvaluation:
         widths = np.array([g["width"] for g in grasps], dtype=float)
         return checker.collides(frames, widths)
 
+    def _execution(self, noisy: bool) -> dict:
+        """The simulate() options of a run: the campaign's noise, repeats and tugs, or
+        (``noisy`` False) the nominal lift-and-hold test of one trial per grasp."""
+        s = self.settings
+        common = {"shake": s.shake, "workers": self.options.workers, "seed": self.options.seed,
+                  "cache_dir": self.options.cache_dir, "density": s.density,
+                  "coacd_threshold": s.coacd_threshold, "progress": self.options.progress}
+        if not noisy:
+            return {**common, "tug_k": 0.0}
+        return {**common, "noise": s.noise, "repeats": s.repeats, "tug_k": s.tug_k,
+                "noise_scale": s.noise_scale if s.noise == "plan" else None}
+
     def _simulate(self, method: str, grasps_path: Path) -> list[dict]:
         grasps = read_grasps(grasps_path)
         top = dataclasses.replace(grasps, poses=tuple(
             p for p in grasps.poses if p["pose_id"] == self.top_pose))
         run = simulate(self.part, top, self.folder / f"{method}.trials.jsonl",
-                       max_grasps=self.settings.sim_grasps, shake=self.settings.shake,
-                       workers=self.options.workers, seed=self.options.seed,
-                       cache_dir=self.options.cache_dir, density=self.settings.density,
-                       coacd_threshold=self.settings.coacd_threshold,
-                       progress=self.options.progress,
-                       tug_k=0.0)  # the campaigns' lift-and-hold test until they name theirs
+                       max_grasps=self.settings.sim_grasps,
+                       **self._execution(self.settings.sim_noise))
         # the log is in completion order, which varies with the workers: sort, so that sums
         # over trials (the calibration) come out the same to the last bit
-        rows = sorted(run.rows, key=lambda r: (r["pose_id"], r["grasp_id"]))
+        rows = sorted(run.rows, key=lambda r: (r["pose_id"], r["grasp_id"], r["repeat"]))
         self.trials.extend((float(r["p_f"]), r["outcome"] == "success") for r in rows
                            if r["outcome"] != "sim_error")
         return rows
+
+    # ----------------------------------------------------------------- calibration set
+
+    def calibration_poses(self, doc: dict) -> set[int]:
+        """The poses of a plan that get a calibration set: the most probable one and every
+        pose with probability >= ``calibration_min_prob`` (if given)."""
+        low = self.settings.calibration_min_prob
+        return {p["pose_id"] for p in doc["poses"]
+                if p["pose_id"] == self.top_pose or (low is not None and p["probability"] >= low)}
+
+    def calibration_set(self, method: str) -> list[dict]:
+        """The calibration set's trial rows of ``method`` (module docstring, step 5), each with
+        ``method``, in pose, grasp, repeat order; simulated into
+        ``<method>.calibration.trials.jsonl`` (resumed)."""
+        s = self.settings
+        labels = None if method == UNMASKED else self.labels[0]
+        doc, path, seconds = _plan(self.folder, f"{TAU0}.{method}", self.package(method, labels),
+                                   self.gripper, self.tau0_params(method), self.options.workers)
+        timing = self.seconds.setdefault(method, {})
+        timing["calibration_plan"] = seconds
+        chosen = select(read_grasps(path), self.calibration_poses(doc), s.calibration_per_bin,
+                        s.calibration_bins, self.options.seed, method)
+        start = time.perf_counter()
+        run = simulate(self.part, chosen, self.folder / f"{method}.calibration.trials.jsonl",
+                       **self._execution(True))
+        timing["calibration_simulate"] = time.perf_counter() - start
+        wanted = {(p["pose_id"], g["id"]) for p in chosen.poses for g in p["grasps"]}
+        rows = [r for r in run.rows if (r["pose_id"], r["grasp_id"]) in wanted]
+        rows.sort(key=lambda r: (r["pose_id"], r["grasp_id"], r["repeat"]))
+        return [{**r, "part": self.entry.name, "method": method} for r in rows]
 
     # ----------------------------------------------------------------- Figure 6
 
@@ -282,9 +353,8 @@ class _PartEvaluation:
             c = coverage_against(pose_arrays(doc).get(self.top_pose, _empty()), e, self.lam)
             privacy.append({"gamma": labels.gamma, "coverage": c["coverage"]})
         package = self.package("hull", self.labels[0])
-        doc, _, _ = _plan(self.folder, "tau0.hull", package, self.gripper,
-                          self.params(tau=0.0, n=self.settings.executable_sample),
-                          self.options.workers)
+        doc, _, _ = _plan(self.folder, f"{TAU0}.hull", package, self.gripper,
+                          self.tau0_params("hull"), self.options.workers)
         swept = pose_arrays(doc).get(self.top_pose, _empty())
         e0 = self.executable.get(self.top_pose, _empty())
         robustness = []
@@ -346,8 +416,14 @@ def evaluate_part(entry: PartEntry, loaded: tuple[Part, list[Labels]], settings:
     if entry.nested:
         run.say(f"nested study: {len(run.labels)} labels, tau sweep")
         figure6 = run.figure6(methods[UNMASKED])
+    calibration_rows = []
+    if settings.calibration_per_bin:
+        run.say(f"calibration set: {settings.calibration_per_bin} grasps per P_F bin, "
+                f"{settings.repeats} trials each")
+        for method in (UNMASKED, *settings.methods):
+            calibration_rows += run.calibration_set(method)
     shown = "hull" if "hull" in settings.methods else settings.methods[-1]
-    return PartRun(metrics, run.seconds, run.trials, figure6,
+    return PartRun(metrics, run.seconds, run.trials, calibration_rows, figure6,
                    run.figure7(shown, methods[shown]["coverage_top_pose"]), shown)
 
 
@@ -361,6 +437,14 @@ def _campaign_record(campaign: Campaign, seed: int) -> dict:
             "gripper": s.gripper, "executable_sample": s.executable_sample,
             "shake": s.shake, "density": s.density, "coacd_threshold": s.coacd_threshold,
             "parts": len(campaign.parts)}
+
+
+def _calibration_record(s: Settings) -> dict:
+    """The calibration set's parameters, as metrics.json ``calibration.set`` records them."""
+    return {"per_bin": s.calibration_per_bin, "bins": s.calibration_bins,
+            "min_prob": s.calibration_min_prob, "noise": s.noise,
+            "noise_scale": s.noise_scale if s.noise == "plan" else None,
+            "repeats": s.repeats, "tug_k": s.tug_k, "sim_noise": s.sim_noise}
 
 
 def _sample_check(per_part: list[dict], methods: list[str], settings: Settings) -> dict:
@@ -393,7 +477,7 @@ def evaluate(campaign: Campaign, folder: str | Path, options: RunOptions) -> dic
     for entry, (part, _) in zip(campaign.parts, loaded):
         for note in part.notes:
             options.say(f"{entry.name}: {note}")
-    per_part, timings, trials = [], [], []
+    per_part, timings, trials, calibration_rows = [], [], [], []
     privacy, robustness, figure7 = [], [], []
     for i, entry in enumerate(campaign.parts):
         options.say(f"[{i + 1}/{len(campaign.parts)}] {entry.name} ({entry.file})")
@@ -402,6 +486,7 @@ def evaluate(campaign: Campaign, folder: str | Path, options: RunOptions) -> dic
         per_part.append(run.metrics)
         timings.append({"name": entry.name, "methods": run.seconds})
         trials.extend(run.trials)
+        calibration_rows.extend(run.calibration_rows)
         if run.figure6 is not None:
             privacy.append(run.figure6["privacy_coverage"])
             robustness.append(run.figure6["robustness_coverage"])
@@ -423,11 +508,20 @@ def evaluate(campaign: Campaign, folder: str | Path, options: RunOptions) -> dic
         "findings": findings(table),
         "per_part": per_part,
         "figure6": {"privacy_coverage": privacy, "robustness_coverage": robustness},
-        "calibration": calibration(p_f, success),
+        "calibration": {"set": _calibration_record(settings), "top_k": calibration(p_f, success),
+                        **({"pooled": None, "methods": {}} if not calibration_rows else
+                           calibration_metrics(calibration_rows, methods, options.seed,
+                                               settings.calibration_bins))},
         "executable_sample_check": _sample_check(per_part, methods, settings),
         "figures": figures,
     }
-    reliability_png(metrics["calibration"], folder / "calibration.png")
+    if calibration_rows:
+        reliability_report_png(metrics["calibration"]["pooled"], folder / "calibration.png")
+        write_csv_atomic(folder / "calibration_grasps.csv", list(RATE_FIELDS),
+                         grasp_rate_rows(calibration_rows))
+    else:
+        (folder / "calibration_grasps.csv").unlink(missing_ok=True)  # of an earlier run
+        reliability_png(metrics["calibration"]["top_k"], folder / "calibration.png")
     if privacy:
         privacy_coverage_png(privacy, folder / "figure6_privacy.png")
         robustness_coverage_png(robustness, folder / "figure6_robustness.png")

@@ -257,3 +257,86 @@ def figure7_caption(metrics: Mapping, entry: Mapping) -> str:
             "plan's coverage of the executable set on the true part. Each grasp is a segment "
             "between its two contacts (the jaw width), coloured by P_F from red (0) to green "
             "(1).")
+
+
+# ----------------------------------------------------------------------------- calibration
+
+
+def _interval_text(s: Mapping, decimals: int = 2) -> str:
+    def f(x):
+        return "n/a" if x is None else f"{x:.{decimals}f}"
+    return f"{f(s.get('value'))} [{f(s.get('lo'))}, {f(s.get('hi'))}]"
+
+
+def _ceiling_text(s: Mapping) -> str:
+    c = s.get("ceiling") or {}
+    return _interval_text({"value": c.get("mean"), "lo": c.get("lo"), "hi": c.get("hi")})
+
+
+def _auc_reading(name: str, s: Mapping) -> str | None:
+    """One sentence on an AUC with its interval against its ceiling."""
+    if s.get("value") is None:
+        return None
+    text = (f"P_F's {name} {_interval_text(s)} against a ceiling of {_ceiling_text(s)} (a "
+            "perfect predictor, outcomes drawn Bernoulli(P_F) for the same grasps): ")
+    lo, hi = s["lo"], s["hi"]
+    ceiling = s.get("ceiling") or {}
+    if lo is not None and hi is not None and lo <= 0.5 <= hi:
+        text += "the interval holds 0.5, so on this set P_F does not rank lifting grasps " \
+                "above failing ones better than chance"
+    elif hi is not None and hi < 0.5:
+        text += "below chance: the grasps P_F rates higher fail more often here"
+    elif ceiling.get("lo") is not None and hi is not None and hi < ceiling["lo"]:
+        text += "better than chance, but short of what a calibrated P_F would reach here"
+    else:
+        text += "better than chance and within reach of the ceiling"
+    return text + "."
+
+
+def calibration_reading(calibration: Mapping) -> list[str]:
+    """Bullets on what the calibration set's statistics (metrics.json ``calibration.pooled``)
+    show, each chosen and filled in by the numbers."""
+    pooled = calibration.get("pooled")
+    if not pooled or not pooled.get("trials"):
+        return []
+    out = []
+    lift = pooled["lift_rate"]
+    if lift["value"] is not None:
+        text = f"The set lifted {_interval_text(lift)} of its {pooled['trials']} trials"
+        if lift["value"] < 0.1 or lift["value"] > 0.9:
+            text += (": near " + ("0" if lift["value"] < 0.1 else "1") + ", so few trials "
+                     "differ and the statistics below can separate little; a different noise "
+                     "scale gives a more informative set.")
+        else:
+            text += ": neither near 0 nor near 1, so the outcomes can separate grasps."
+        out.append(text)
+    for name, key in (("pooled AUC", "auc"), ("AUC within part", "auc_within_part")):
+        sentence = _auc_reading(name, pooled[key])
+        if sentence:
+            out.append(sentence)
+    a, w = pooled["auc"]["value"], pooled["auc_within_part"]["value"]
+    if a is not None and w is not None and a - w > 0.05:
+        out.append(f"The pooled AUC exceeds the within-part one by {a - w:.2f}: part of it "
+                   "compares parts (their P_F levels and lift rates differ), not grasps.")
+    rho = pooled["spearman"]
+    if rho["value"] is not None:
+        out.append(f"Spearman of P_F against each grasp's success rate {_interval_text(rho)} "
+                   f"(ceiling {_ceiling_text(rho)}).")
+    brier = pooled.get("brier_rates")
+    if brier and brier["value"] is not None:
+        out.append(f"Brier on the grasps' rates {_interval_text(brier, 3)} against "
+                   f"{_ceiling_text(brier)} for a perfect predictor (lower is better): "
+                   + ("P_F's probabilities are as close to the rates as noise allows."
+                      if (brier["ceiling"]["hi"] is not None
+                          and brier["value"] <= brier["ceiling"]["hi"]) else
+                      "P_F's probabilities are further from the observed rates than sampling "
+                      "noise explains."))
+    causes = pooled["causes"]
+    share = causes["not_modelled"]["share"]
+    if share is not None:
+        out.append(f"{causes['not_modelled']['count']} of the {causes['failures']} failures "
+                   f"({100 * share:.0f} %) are approach collisions, which P_F does not model "
+                   "(it scores the contacts, not the way in)"
+                   + ("; they dilute its AUC, whatever the contacts' quality."
+                      if share > 0.5 else "."))
+    return out

@@ -7,7 +7,9 @@
 - ``per_part.csv``: one row per part and method (``outcomes.*`` and ``distortion.*`` columns
   flatten those objects)
 - ``coverage_poses.csv``: one row per part, method and stable pose
-- ``calibration.csv``: the reliability bins
+- ``calibration.csv``: the reliability bins (of the calibration set, else of the Table I
+  trials), with their Wilson intervals (``calibration_grasps.csv``, the set's per-grasp rates,
+  is written by the evaluation, and linked when present)
 - ``timings.csv``: seconds per part, method and stage, only when timings are given
 - ``summary.md`` and ``index.html``: the same content (Table I ours beside the paper's, the
   findings, the per-part table, the calibration, the figures) as Markdown and as one HTML page
@@ -29,6 +31,7 @@ from urllib.parse import quote
 
 from planner.jsonio import write_bytes_atomic
 from sim.evaluation.explain import (
+    calibration_reading,
     curve_findings,
     figure7_caption,
     finding_why,
@@ -46,7 +49,7 @@ PART_METHOD_FIELDS = ("grasps", "coverage_top_pose", "collision_true", "pct_coll
                       "trials", "success", "lift_success", "approach_collisions",
                       "pct_collision_physics", "similarity", "package_faces")
 POSE_FIELDS = ("pose_id", "probability", "grasps", "executable", "coverage")
-BIN_FIELDS = ("lo", "hi", "count", "mean_p_f", "success_rate")
+BIN_FIELDS = ("lo", "hi", "count", "mean_p_f", "success_rate", "success_lo", "success_hi")
 STAGES = ("mask", "audit", "plan", "executable", "simulate")
 
 __all__ = ["write_report"]
@@ -113,9 +116,21 @@ def _coverage_poses_csv(metrics: dict) -> str:
     return _csv_text(["name", "method", *POSE_FIELDS], rows)
 
 
+def _reliability(calibration: dict) -> list[dict]:
+    """The reliability bins shown: the calibration set's (pooled) if there is one, else those
+    of the Table I trials."""
+    pooled = calibration.get("pooled")
+    return pooled["reliability"] if pooled else calibration["top_k"]["bins"]
+
+
 def _calibration_csv(metrics: dict) -> str:
-    rows = [[b.get(f) for f in BIN_FIELDS] for b in metrics["calibration"]["bins"]]
+    rows = [[b.get(f) for f in BIN_FIELDS] for b in _reliability(metrics["calibration"])]
     return _csv_text(list(BIN_FIELDS), rows)
+
+
+def write_csv_atomic(path: str | os.PathLike, header: list[str], rows: list[list]) -> None:
+    """A CSV table (this module's number format) written atomically."""
+    write_bytes_atomic(Path(path), _csv_text(header, rows).encode("utf-8"))
 
 
 def _timings_csv(timings: dict) -> str:
@@ -232,14 +247,75 @@ def _per_part_section(metrics: dict) -> list[_Block]:
     return [_Table(header, rows)]
 
 
+def _with_ceiling(s: dict | None, decimals: int = 3) -> str:
+    """``value [lo, hi] (ceiling mean [lo, hi])`` of a calibration statistic."""
+    if not s:
+        return "n/a"
+    text = (f"{_fixed(s.get('value'), decimals)} [{_fixed(s.get('lo'), decimals)}, "
+            f"{_fixed(s.get('hi'), decimals)}]")
+    c = s.get("ceiling")
+    if c:
+        text += (f" (ceiling {_fixed(c.get('mean'), decimals)} [{_fixed(c.get('lo'), decimals)}"
+                 f", {_fixed(c.get('hi'), decimals)}])")
+    return text
+
+
+def _set_text(c: dict) -> str:
+    s, pooled = c["set"], c["pooled"]
+    poses = "the most probable pose" + ("" if s["min_prob"] is None else
+                                        f" and every pose with p >= {s['min_prob']:g}")
+    noise = ("no execution noise" if s["noise"] == "none" else
+             f"the plan's noise model at {s['noise_scale']:g} times its sigmas")
+    tugs = f"tugs of {s['tug_k']:g} m g" if s["tug_k"] else "no tugs"
+    return (f"Calibration set: per method and part, up to {s['per_bin']} grasps from each of "
+            f"{s['bins']} P_F bins of the method's tau = 0 plan, on {poses}; each grasp tried "
+            f"{s['repeats']} times under {noise}, {tugs}: {pooled['trials']} trials of "
+            f"{pooled['grasps']} grasps, {pooled['successes']} succeeded. Intervals are 95 % "
+            f"(a cluster bootstrap over grasps, {pooled['resamples']} resamples; Wilson for "
+            f"rates); a ceiling is what a perfect predictor would reach on the same set "
+            f"(outcomes drawn Bernoulli(P_F), {pooled['draws']} draws).")
+
+
+def _calibration_set_section(c: dict) -> list[_Block]:
+    reports = [("all methods", c["pooled"])] + [(method_name(m), r)
+                                                for m, r in c["methods"].items()]
+    summary = _Table(
+        ["methods", "trials", "grasps", "lift rate", "AUC", "AUC within part", "Spearman",
+         "Brier (trials)", "Brier (rates)", "approach collisions / failures"],
+        [[name, str(r["trials"]), str(r["grasps"]), _with_ceiling(r["lift_rate"]),
+          _with_ceiling(r["auc"]), _with_ceiling(r["auc_within_part"]),
+          _with_ceiling(r["spearman"]), _with_ceiling(r.get("brier_trials")),
+          _with_ceiling(r.get("brier_rates")),
+          f"{r['causes']['not_modelled']['count']} / {r['causes']['failures']}"]
+         for name, r in reports])
+    per_part = _Table(["part", "grasps", "trials", "lifted", "AUC within the part"],
+                      [[p["part"], str(p["grasps"]), str(p["trials"]), str(p["successes"]),
+                        _with_ceiling(p["auc"])] for p in c["pooled"]["per_part"]])
+    causes = c["pooled"]["causes"]
+    failures = _Table(["failure", "trials", "share of failures"],
+                      [[name, str(v["count"]), _fixed(v["share"], 3)]
+                       for name, v in causes["outcomes"].items()])
+    bins = _Table(["P_F bin", "trials", "mean P_F", "success rate", "95 % interval"],
+                  [[f"{b['lo']:.2f}-{b['hi']:.2f}", str(b["count"]), _fixed(b["mean_p_f"], 3),
+                    _fixed(b["success_rate"], 3),
+                    f"[{_fixed(b['success_lo'], 3)}, {_fixed(b['success_hi'], 3)}]"]
+                   for b in c["pooled"]["reliability"] if b["count"]])
+    return [_set_text(c), summary, _Bullets(calibration_reading(c)) if calibration_reading(c)
+            else "No statistic is defined on this set.",
+            "AUC per part (pairs of trials of the part, every method's grasps):", per_part,
+            "Failure causes (all methods):", failures,
+            "Reliability (all methods; the interval counts trials as independent):", bins]
+
+
 def _calibration_section(metrics: dict) -> list[_Block]:
     c = metrics["calibration"]
-    rows = [[f"{b['lo']:.1f}-{b['hi']:.1f}", str(b["count"]), _fixed(b["mean_p_f"], 3),
-             _fixed(b["success_rate"], 3)] for b in c["bins"]]
-    return [f"Does P_F predict lifting? {c['trials']} simulated trials, {c['positives']} lifted; "
-            f"Brier score {_fixed(c['brier'], 4)} (0 is perfect), ROC AUC "
-            f"{_fixed(c['roc_auc'], 3)} (0.5 is chance; n/a when one class only).",
-            _Table(["P_F bin", "trials", "mean P_F", "success rate"], rows)]
+    top = c["top_k"]
+    blocks = _calibration_set_section(c) if c.get("pooled") else [
+        "No calibration set (calibration_per_bin = 0)."]
+    blocks.append(f"The Table I trials (the top grasps by P_F, a narrow P_F range, so not a "
+                  f"calibration measure): {top['trials']} trials, {top['positives']} lifted; "
+                  f"Brier {_fixed(top['brier'], 4)}, ROC AUC {_fixed(top['roc_auc'], 3)}.")
+    return blocks
 
 
 def _figure_files(metrics: dict) -> list[tuple[str, str]]:
@@ -251,7 +327,9 @@ def _figure_files(metrics: dict) -> list[tuple[str, str]]:
              ("figure6_robustness", "Figure 6 (right): robustness-coverage tradeoff: coverage of "
                                     "the first label's hull plan at each threshold tau, against "
                                     "the executable set at tau = 0"),
-             ("calibration", "Reliability diagram: P_F against simulated lift success")]
+             ("calibration", "Reliability diagram: P_F against trial success on the "
+                             "calibration set, with Wilson intervals and the statistics beside "
+                             "their perfect-predictor ceilings")]
     files = [(figures[key], caption) for key, caption in named if figures.get(key)]
     files += [(f["file"], figure7_caption(metrics, f)) for f in figures.get("figure7", [])]
     return files
@@ -263,6 +341,9 @@ def _document(folder: Path, metrics: dict, csv_files: list[str]) -> list[tuple[s
                if (folder / file).is_file()]
     files = [(name, name) for name in ("metrics.json", "timings.json") if (folder / name).is_file()]
     files += [(name, name) for name in csv_files]
+    if (folder / "calibration_grasps.csv").is_file():
+        files.append(("calibration_grasps.csv", "calibration_grasps.csv (per-grasp rates of "
+                                                "the calibration set)"))
     sections = [("Campaign", [_campaign_text(metrics)]),
                 ("Table I", _table1_section(metrics))]
     if reading(metrics):
