@@ -346,6 +346,7 @@ def test_a_label_of_the_wrong_shape_or_type_is_refused(label):
         mask_part(part, label, "hull")
 
 
+@pytest.mark.shared_parts
 @pytest.mark.parametrize("method", METHODS)
 def test_masking_is_deterministic(method):
     part, private = _case("shared:so101_upper_arm")

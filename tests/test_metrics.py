@@ -23,6 +23,7 @@ AUDIT = {"similarity": 0.8, "chamfer_mm": 0.5, "hausdorff_mm": 3.0, "volume_rati
          "gamma": 0.1}
 
 
+@pytest.mark.shared_parts  # the paper's text is in ../shared/seed, beside the parts
 def test_paper_table1_is_the_papers():
     """The numbers against Table I in the paper's text (../shared/seed)."""
     text = (REPO.parent / "shared" / "seed" / "000_58712d0d5c8ef585.txt").read_text()
