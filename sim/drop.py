@@ -89,7 +89,6 @@ from __future__ import annotations
 
 import math
 import multiprocessing
-import os
 import re
 from collections import deque
 from concurrent.futures import ProcessPoolExecutor

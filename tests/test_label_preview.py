@@ -32,7 +32,7 @@ def _red(image: np.ndarray) -> np.ndarray:
 
 
 def _blue(image: np.ndarray) -> np.ndarray:
-    r, g, b = image[..., 0], image[..., 1], image[..., 2]
+    r, b = image[..., 0], image[..., 2]
     return (b > 0.6) & (b > 2.0 * r)
 
 

@@ -43,7 +43,7 @@ from scipy.spatial import cKDTree
 
 from planner.errors import PpgpError
 from planner.owner.part import Part
-from planner.owner.replacements import REPLACEMENT_METHODS, private_components
+from planner.owner.replacements import private_components
 from planner.owner.zipper import MaskedMesh, closed, public_part, zipper
 from planner.package import METHODS
 from planner.roles import ROLE_PUBLIC

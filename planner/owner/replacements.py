@@ -23,7 +23,6 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import ConvexHull, QhullError
 
 MARGIN = 1e-5  # metres: how far each replacement reaches beyond its component's vertices
-REPLACEMENT_METHODS = ("bbox", "hull")
 _CUBE = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=np.float64)
 _BOX_FACES = np.array([  # outward triangles over the corners of _CUBE (index = 4 x + 2 y + z)
     [0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],

@@ -392,7 +392,7 @@ def plan_grasps(package: UploadPackage, gripper: ParallelJawGripper, params: Pla
 
 @dataclass(frozen=True, eq=False)
 class Plan:
-    """A plan: the ``ppgp.grasps/1`` document (README: grasps.json) as plain JSON values.
+    """A plan: the ``ppgp.grasps/1`` document (docs/formats.md: grasps.json) as plain JSON values.
 
     document : dict of str, int, float, bool, None, lists and dicts only (no numpy), so
         ``json.dumps(plan.to_dict())`` works; read back with ``json.loads`` it equals the

@@ -18,7 +18,7 @@ from ppgp.cli.options import open_part, part_options_for
 @click.option("--labels", "labels_path", type=click.Path(dir_okay=False), required=True,
               help="The labels.json the package was masked with.")
 @click.option("-o", "--output", type=click.Path(dir_okay=False), required=True,
-              help="Where to write audit.json (format ppgp.audit/1, see README).")
+              help="Where to write audit.json (format ppgp.audit/1, see docs/formats.md).")
 def audit_command(package_path, part, units, max_faces, labels_path, output):
     """Privacy audit of PACKAGE (part.ppgp) against the TRUE part and its labels.
 

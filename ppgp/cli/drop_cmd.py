@@ -62,7 +62,7 @@ def _duration(seconds: float) -> str:
 @cache_option
 @coacd_threshold_option
 @click.option("-o", "--output", type=click.Path(dir_okay=False), required=True,
-              help="Where to write drops.json (format ppgp.drops/1, see README).")
+              help="Where to write drops.json (format ppgp.drops/1, see docs/formats.md).")
 def drop_command(part, units, max_faces, n, seed, workers, height, tolerance, density,
                  cache_dir, coacd_threshold, output):
     from sim.drop import DropSettings, check_arguments, drop_task, drop_test, run_drops

@@ -43,7 +43,7 @@ def evaluate_command(campaign_file, part, units, labels, n, sim_grasps, calibrat
     true part's executable grasps, collisions with the true mesh and lift success in
     simulation, and write Table I, Figures 6-7, calibration and a report to OUTPUT.
 
-    Give a campaign file (README: Campaigns) or --part with --labels. A rerun into the same
+    Give a campaign file (docs/evaluation.md, "Campaigns") or --part with --labels. A rerun into the same
     folder reuses what is done and resumes the trial logs.
     """
     if (campaign_file is None) == (part is None):

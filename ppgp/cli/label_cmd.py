@@ -108,7 +108,7 @@ def _describe(record: dict) -> str:
 @click.option("--aspect", type=click.FloatRange(0.0, min_open=True), default=1.0,
               show_default=True, help="Width / height of the --view screen.")
 @click.option("-o", "--output", type=click.Path(dir_okay=False), required=True,
-              help="Where to write labels.json (format ppgp.labels/1, see README).")
+              help="Where to write labels.json (format ppgp.labels/1, see docs/formats.md).")
 @click.option("--preview", type=click.Path(dir_okay=False), default=None, metavar="PNG",
               help="Also write a PNG of the part, private faces red and public grey: each "
                    "--view with its --rect (up to four), then iso views.")

@@ -64,5 +64,5 @@ coacd_threshold_option = click.option(
     "--coacd-threshold", type=click.FloatRange(min=0.0, max=1.0, min_open=True),
     default=DEFAULT_THRESHOLD, show_default=True,
     help="coacd concavity threshold of the true part's convex pieces: smaller is closer to "
-         "the mesh (bores, slots), more pieces and a slower decomposition (README).")
+         "the mesh (bores, slots), more pieces and a slower decomposition (docs/physics.md).")
 """``--coacd-threshold T`` of the true part body."""

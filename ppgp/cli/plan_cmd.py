@@ -44,7 +44,7 @@ def gripper_option(func):
               help="Record each pose's wall-clock seconds in grasps.json (the file is then "
                    "no longer byte-identical across runs).")
 @click.option("-o", "--output", type=click.Path(dir_okay=False), required=True,
-              help="Where to write grasps.json (format ppgp.grasps/1, see README).")
+              help="Where to write grasps.json (format ppgp.grasps/1, see docs/formats.md).")
 def plan_command(package_path, gripper, n, tau, eps, samples, mu, min_prob, seed, workers,
                  timing, output):
     """Plan robust, collision-free grasps for each stable pose of PACKAGE (part.ppgp).

@@ -25,7 +25,7 @@ def min_prob_option(func):
 @part_options
 @min_prob_option
 @click.option("-o", "--output", type=click.Path(dir_okay=False), required=True,
-              help="Where to write poses.json (format ppgp.poses/1, see README).")
+              help="Where to write poses.json (format ppgp.poses/1, see docs/formats.md).")
 def poses_command(part, units, max_faces, min_prob, output):
     loaded = open_part(part, units, max_faces)
     poses = part_stable_poses(loaded)

@@ -37,7 +37,7 @@ part, ``nested-K.hull.grasps.json`` and ``tau0.hull.grasps.json``. A rerun into 
 folder redoes only what changed, so an interrupted campaign continues where it stopped.
 
 :func:`evaluate` runs the parts in campaign order and writes ``metrics.json``
-(``ppgp.metrics/1``, README), ``timings.json`` (``ppgp.timings/1``, the only file that differs
+(``ppgp.metrics/1``, docs/evaluation.md), ``timings.json`` (``ppgp.timings/1``, the only file that differs
 between runs), the figures and the report (:mod:`sim.evaluation.report`).
 """
 
@@ -83,7 +83,8 @@ from sim.evaluation.figures import (
     reliability_png,
     robustness_coverage_png,
 )
-from sim.evaluation.metrics import PAPER_TABLE1, calibration, findings, method_summary, table1
+from sim.evaluation.calibration import calibration
+from sim.evaluation.metrics import PAPER_TABLE1, findings, method_summary, table1
 from sim.evaluation.report import write_csv_atomic, write_report
 from sim.simulate import read_grasps, simulate, summary_of
 from sim.true_collision import TrueCollision

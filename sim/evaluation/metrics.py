@@ -1,13 +1,11 @@
-"""Metrics of the evaluation (paper Section VI): calibration of P_F, Table I and its findings.
+"""Metrics of the evaluation (paper Section VI): Table I and its findings.
 
 Pure functions on numbers the campaign has already measured (they import no geometry or
 physics). The calibration statistics (``calibration``, Brier, ROC AUC, reliability bins, with
-intervals and ceilings) are :mod:`sim.evaluation.calibration`, ``calibration`` re-exported
-here. Coverage itself is :mod:`planner.coverage`; the trial counts come from
+intervals and ceilings) are :mod:`sim.evaluation.calibration`. Coverage itself is :mod:`planner.coverage`; the trial counts come from
 :func:`sim.simulate.summary_of`; the audit from :func:`planner.owner.audit.audit_package`. The
-objects returned are the ``calibration``, ``per_part[i].methods[METHOD]``, ``table1`` and
-``paper_table1`` objects of ``metrics.json`` (``ppgp.metrics/1``, `/work/notes/metrics_schema.md`
-and the README), plus :func:`findings`, the paper's three claims checked on our Table I.
+objects returned are the ``per_part[i].methods[METHOD]``, ``table1`` and ``paper_table1``
+objects of ``metrics.json`` (``ppgp.metrics/1``, ``docs/evaluation.md``), plus :func:`findings`, the paper's three claims checked on our Table I.
 
 Conventions: ``pct_*`` values are percentages (0..100), ``lift_success`` and coverages are
 fractions (0..1); a ratio whose denominator is 0 is ``None`` (null in JSON), never 0 or NaN.
@@ -18,9 +16,6 @@ from __future__ import annotations
 from typing import Mapping, Sequence
 
 import numpy as np
-
-# the calibration object lives in sim.evaluation.calibration; re-exported for evaluate
-from sim.evaluation.calibration import calibration  # noqa: F401
 
 PAPER_TABLE1 = {
     "delete": {"mean_coverage": 0.79, "pct_collision_true": 6.9, "similarity": 1.05},

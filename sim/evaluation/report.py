@@ -1,7 +1,6 @@
 """The evaluation report: index.html, summary.md and CSV tables written from metrics.json.
 
-:func:`write_report` reads a ``ppgp.metrics/1`` document (``/work/notes`` schema, README
-"Report") and writes, each file atomically, into the report folder:
+:func:`write_report` reads a ``ppgp.metrics/1`` document (``docs/evaluation.md``, "Report") and writes, each file atomically, into the report folder:
 
 - ``table1.csv``: one row per method of ``table1`` with the paper's Table I beside it
 - ``per_part.csv``: one row per part and method (``outcomes.*`` and ``distortion.*`` columns
