@@ -23,7 +23,8 @@ BASELINE = REPO / "campaigns" / "ci-baseline.json"
 @pytest.fixture(scope="module")
 def campaign(tmp_path_factory, coacd_cache):
     """The CI campaign (campaigns/ci.toml) run twice into the same folder: the second run
-    resumes."""
+    resumes, from trial logs put in reverse order (they are in completion order, which depends
+    on the workers, so the report must not depend on it)."""
     folder = tmp_path_factory.mktemp("campaign")
     command = ("evaluate", CAMPAIGN, "--workers", "2", "--cache", coacd_cache,
                "-o", folder / "report")
@@ -32,25 +33,24 @@ def campaign(tmp_path_factory, coacd_cache):
     metrics_bytes = (folder / "report" / "metrics.json").read_bytes()
     executable = folder / "report" / "work" / "flange" / "executable.json"
     stamp = executable.stat().st_mtime_ns
+    logs = sorted((folder / "report" / "work").glob("*/*.trials.jsonl"))
+    for log in logs:
+        lines = log.read_text().splitlines(keepends=True)
+        log.write_text("".join(reversed(lines)))
     second = run_cli(*command)
     assert second.exit_code == 0, second.stderr
-    second_bytes = (folder / "report" / "metrics.json").read_bytes()
-    # trial logs are in completion order, which depends on the workers: reversed, the report
-    # must not change
-    for log in (folder / "report" / "work").glob("*/*.trials.jsonl"):
-        log.write_text("".join(reversed(log.read_text().splitlines(keepends=True))))
-    third = run_cli(*command)
-    assert third.exit_code == 0, third.stderr
     return {"folder": folder, "report": folder / "report", "first": first, "second": second,
             "metrics": json.loads(metrics_bytes), "metrics_bytes": metrics_bytes,
-            "rerun_bytes": (second_bytes, (folder / "report" / "metrics.json").read_bytes()),
+            "rerun_bytes": (folder / "report" / "metrics.json").read_bytes(),
+            "reversed_logs": len(logs),
             "executable_reused": executable.stat().st_mtime_ns == stamp}
 
 
 def test_a_rerun_reuses_the_stages_and_gives_the_same_bytes(campaign):
     report = campaign["report"]
     assert campaign["executable_reused"]
-    assert campaign["rerun_bytes"] == (campaign["metrics_bytes"],) * 2
+    assert campaign["reversed_logs"] >= 2
+    assert campaign["rerun_bytes"] == campaign["metrics_bytes"]
     for name in ("index.html", "summary.md", "table1.csv", "per_part.csv", "calibration.csv",
                  "calibration_grasps.csv",
                  "figure7_flange.png", "figure6_privacy.png", "figure6_robustness.png",

@@ -463,49 +463,45 @@ def test_mass_and_inertia_in_pybullet_are_density_times_the_parts(which, box, bo
 # ------------------------------------------------------------- noise on a real part
 
 
-@pytest.fixture(scope="module")
-def valve_body(coacd_cache):
-    """builtin:valve_body, its body (the session's coacd cache) and an unmasked tau-0 plan of
-    its most probable pose, grasps ranked by P_F (lowest first)."""
-    from planner.owner.masking import mask_part
-    from planner.owner.upload import build_package
-    from planner.service.plan import PlanParams, plan_grasps
-
-    part = load_part("builtin:valve_body")
-    body = prepare_part_body(part, cache_dir=coacd_cache)
-    package = build_package(part, mask_part(part, np.zeros(len(part.mesh.faces), bool), "delete"),
-                            compute_stable_poses(part.mesh, center_mass=[0.0, 0.0, 0.0]))
-    document = plan_grasps(package, FRANKA, PlanParams(n=300, tau=0.0, min_prob=0.2))
-    pose = max(document["poses"], key=lambda q: q["probability"])
-    return body, document["parameters"]["robustness"], pose, sorted(pose["grasps"],
-                                                                    key=lambda g: g["p_f"])
+PLAN_NOISE = {"samples": 25, "mu": 0.5, "sigma_object_translation": 0.005,
+              "sigma_object_rotation": 0.1, "sigma_gripper_translation": 0.005,
+              "sigma_gripper_rotation": 0.1, "sigma_mu": 0.1}
+"""A plan's ``parameters.robustness`` at the planner's defaults (RobustnessParams)."""
 
 
-def test_fragile_grasps_fail_more_often_under_the_plans_noise_than_robust_ones(valve_body):
-    """The six grasps of lowest P_F (0.04) of a tau-0 plan against the three of highest P_F
-    (0.76-0.88), 18 trials each under half the plan's noise (tugs on)."""
+def test_a_grasp_at_the_end_of_a_steel_bar_fails_more_often_under_noise_than_one_at_its_middle(
+        box, cache, resting):
+    """The 40 x 40 x 80 mm box in steel (1.02 kg) grasped across, at its middle and with the
+    contacts 4 mm from its end, 12 trials each under a quarter of the plan's noise (tugs of
+    2 m g on): the end grasp's small contact patches cannot hold the bar's weight turning about
+    the jaw axis, and P_F, whose noisy closings miss the end face, ranks it low too."""
+    from planner.service.rays import RayScene
+    from planner.service.robustness import RobustnessParams, probability_force_closure
     from sim.perturbation import noise_settings
     from sim.simulate import trial_seed
     from sim.stats import wilson_interval
 
-    body, robustness, pose, ranked = valve_body
+    steel = prepare_part_body(box, cache_dir=cache, density=8000.0)
     settings = TrialSettings(**{**SETTINGS.to_dict(),
-                                **noise_settings("plan", robustness, SETTINGS.mu, 0.5)})
-    settled = settle_pose(body, pose["T_table_part"], settings)
+                                **noise_settings("plan", PLAN_NOISE, SETTINGS.mu, 0.25)})
+    assert settings.tug_k == 2.0
+    settled = settle_pose(steel, resting.tolist(), settings)
+    axis = _across(resting)
+    centers = np.array([[0.0, 0.0, 0.0], [0.036, 0.0, 0.0]])
+    p_f = probability_force_closure(RayScene(box.mesh.vertices, box.mesh.faces),
+                                    np.zeros(len(box.mesh.faces), np.uint8), centers,
+                                    np.repeat(axis[None], 2, axis=0), FRANKA.max_opening,
+                                    RobustnessParams(), np.random.default_rng(0))
+    assert p_f[0] >= 0.9 and p_f[1] <= 0.6, p_f  # measured 0.96 and 0.48
 
-    def successes(grasps, repeats):
-        rows = [run_trial(body, FRANKA.to_dict(), pose["pose_id"], pose["T_table_part"], g,
-                          settings, trial_seed(0, pose["pose_id"], g["id"], r), settled)
-                for g in grasps for r in range(repeats)]
-        return sum(row["outcome"] == "success" for row in rows), len(rows)
+    def successes(grasp_id):
+        grasp = _grasp(centers[grasp_id], axis, 0.04, resting, grasp_id)
+        rows = [run_trial(steel, FRANKA.to_dict(), 0, resting.tolist(), grasp, settings,
+                          trial_seed(0, 0, grasp_id, r), settled) for r in range(12)]
+        return sum(row["outcome"] == "success" for row in rows)
 
-    fragile, robust = ranked[:6], ranked[-3:]
-    assert max(g["p_f"] for g in fragile) <= 0.05 and min(g["p_f"] for g in robust) >= 0.7
-    k_fragile, n_fragile = successes(fragile, 3)
-    k_robust, n_robust = successes(robust, 6)
-    low, high = wilson_interval(k_fragile, n_fragile), wilson_interval(k_robust, n_robust)
-    print(f"fragile {k_fragile}/{n_fragile} {low}, robust {k_robust}/{n_robust} {high}")
-    # measured 6/18 [0.16, 0.56] against 13/18 [0.49, 0.88]: each rate lies outside the
-    # other's 95 % interval
-    assert k_fragile / n_fragile < high[0] and k_robust / n_robust > low[1], (
-        k_fragile, n_fragile, k_robust, n_robust)
+    k_middle, k_end = successes(0), successes(1)
+    middle, end = wilson_interval(k_middle, 12), wilson_interval(k_end, 12)
+    # measured 11/12 [0.65, 0.99] against 3/12 [0.09, 0.53] (the end's failures: slipped, one
+    # dropped in the tug): each rate lies outside the other's 95 % interval
+    assert k_end / 12 < middle[0] and k_middle / 12 > end[1], (k_middle, k_end)
