@@ -21,6 +21,11 @@ What is checked
   :func:`planner.service.gripper_pose.approach_for_pose` never produces one (its ``w . d`` is
   ``|d - (d . u) u| >= 0``, and 0 up to rounding when ``u`` is parallel to ``d``); the flag
   catches poses made otherwise, e.g. from a sampled theta.
+- Margin: with ``margin`` > 0 every swept box is grown by ``margin`` on each side before the
+  table and mesh tests, so the approach keeps at least ``margin`` from the masked surface and
+  the table along each box axis (a little more towards the box's edges and corners: the grown
+  box holds the ball of radius ``margin`` around every point of the box). The planner's
+  ``clearance_margin`` (:class:`planner.service.plan.PlanParams`) is this ``margin``.
 - Table: the lowest corner of each swept box, in closed form, must not be below the table
   plane z = 0 by more than ``table_tolerance`` (default 1 micrometre).
 - Inside: mesh-box collision only finds surfaces crossing the box, so a box wholly inside the
@@ -32,11 +37,15 @@ What is checked
   (delete-masked) mesh it is a heuristic: a point inside near a hole may be called outside
   (then only fcl's surface test can reject the box), and a point outside can be called
   inside.
+- Edges: a box one of whose 12 edges crosses the mesh surface collides; Embree casts the
+  edges as rays (about 1 us per edge against 40-60 us per fcl query) and spares fcl those
+  boxes. This only finds collisions fcl would find (up to Embree's float32 rounding, about
+  1e-7 of the part's size), so it changes what is computed, not the result.
 - Mesh: python-fcl box-against-BVH queries, only for boxes whose axis-aligned bounds overlap
   the mesh's bounds, fingers before the palm, stopping at a grasp's first hit.
 
 Each grasp is flagged for the first test it fails, in the order too_wide, from_below, table,
-inside, mesh; later tests are not run for it. The flags are therefore exclusive, and
+inside, mesh (edges, then fcl); later tests are not run for it. The flags are therefore exclusive, and
 :meth:`CollisionResult.counts` adds up to the number of grasps.
 """
 
@@ -52,12 +61,18 @@ import trimesh
 from grippers import ParallelJawGripper, collision_boxes, fcl_collision_objects
 from planner.errors import PpgpError
 from planner.service.gripper_pose import down_in_part
+from planner.service.rays import RayScene
 
 DEFAULT_BACKOFF = 0.10
 """Approach back-off (m): Dex-Net backs off 0 to 0.1 m."""
 
 DEFAULT_CLEARANCE = 0.01
 """Extra jaw opening over the grasp width (m), split evenly between the two fingers."""
+
+DEFAULT_MARGIN = 0.002
+"""How far (m) the grown gripper boxes keep the approach from the masked surface and the
+table in planning (``--clearance-margin``): about the 0.4-2.4 mm the physics body's convex
+pieces bulge past the true surface (provisional; see docs/method.md)."""
 
 DEFAULT_TABLE_TOLERANCE = 1e-6
 """How far below the table plane a gripper corner may be before it collides (m)."""
@@ -75,6 +90,14 @@ _INSIDE_DIRECTIONS /= np.linalg.norm(_INSIDE_DIRECTIONS, axis=1, keepdims=True)
 # (3, 3) displacement of each box centre (palm, finger 1, finger 2) per metre of opening
 _OPENING_SHIFT = np.array([[0.0, 0.0, 0.0], [0.0, -0.5, 0.0], [0.0, 0.5, 0.0]])
 _QUERY_ORDER = (1, 2, 0)  # fingers first: they are nearest the part
+
+# (12, 3) the corner each box edge starts from (in half-extents) and (12,) the box axis it runs
+# along, from -1 to +1: 4 edges per axis.
+_EDGE_START = np.array([[-1, -1, -1], [-1, -1, 1], [-1, 1, -1], [-1, 1, 1],   # along x
+                        [-1, -1, -1], [-1, -1, 1], [1, -1, -1], [1, -1, 1],   # along y
+                        [-1, -1, -1], [-1, 1, -1], [1, -1, -1], [1, 1, -1]],  # along z
+                       dtype=float)
+_EDGE_AXIS = np.repeat(np.arange(3), 4)
 
 
 @dataclass(frozen=True)
@@ -135,6 +158,8 @@ class CollisionChecker:
         mesh must reach more than ``box_margin`` into a box to collide with it (the planner
         uses 0, an exact test; the true-part check allows the micrometre grazes that masking
         itself causes, :mod:`sim.true_collision`)
+    margin : float, every gripper box grown by this much on each side (m), >= 0: the
+        clearance the approach keeps from the mesh and the table (module docstring)
     """
 
     def __init__(
@@ -146,10 +171,11 @@ class CollisionChecker:
         clearance: float = DEFAULT_CLEARANCE,
         table_tolerance: float = DEFAULT_TABLE_TOLERANCE,
         box_margin: float = 0.0,
+        margin: float = 0.0,
     ) -> None:
         for name, value in (
             ("backoff", backoff), ("clearance", clearance), ("table_tolerance", table_tolerance),
-            ("box_margin", box_margin),
+            ("box_margin", box_margin), ("margin", margin),
         ):
             if not (math.isfinite(value) and 0.0 <= value <= 1.0):
                 raise PpgpError(f"collision {name} must be a distance in [0, 1] m (got {value})")
@@ -161,8 +187,10 @@ class CollisionChecker:
         self.backoff = float(backoff)
         self.clearance = float(clearance)
         self.table_tolerance = float(table_tolerance)
+        self.margin = float(margin)
 
         self._trimesh = trimesh.Trimesh(vertices, faces, process=False)
+        self._rays = RayScene(vertices, faces)
         bvh = fcl.BVHModel()
         bvh.beginModel(len(vertices), len(faces))
         bvh.addSubModel(vertices, faces)
@@ -175,7 +203,7 @@ class CollisionChecker:
         if np.any(extents <= 2.0 * box_margin):
             raise PpgpError(f"collision box_margin {box_margin} m is more than half a gripper "
                             f"box ({extents.min():.4g} m across)")
-        extents = extents - 2.0 * box_margin
+        extents = extents - 2.0 * box_margin + 2.0 * self.margin
         self._half = extents / 2.0  # (3, 3) swept box half-sizes
         self._centres = transforms[:, :3, 3]  # (3, 3) swept box centres at opening 0
         self._boxes = fcl_collision_objects(extents, transforms)
@@ -230,8 +258,34 @@ class CollisionChecker:
         inside[grasp_idx[hit]] = True
         near &= ~inside[:, None]
 
+        edge_hit = self._edges_cross(R, centres, near)
+        near &= ~edge_hit[:, None]
         mesh_hit, queries = self._query_mesh(R, centres, near)
+        mesh_hit |= edge_hit
         return CollisionResult(too_wide, from_below, table, inside, mesh_hit, queries)
+
+    def _edges_cross(self, R: np.ndarray, centres: np.ndarray, near: np.ndarray) -> np.ndarray:
+        """(n,) bool: an edge of a flagged box crosses the mesh surface (Embree rays).
+
+        R : (n, 3, 3) gripper rotations; centres : (n, 3, 3) box centres (part frame);
+        near : (n, 3) bool, boxes to test.
+        """
+        grasp_idx, box_idx = np.nonzero(near)
+        hit = np.zeros(len(R), dtype=bool)
+        if len(grasp_idx) == 0:
+            return hit
+        half = self._half[box_idx]  # (k, 3)
+        rot = R[grasp_idx]  # (k, 3, 3), box axes = gripper axes
+        start = centres[grasp_idx, box_idx][:, None, :] + np.einsum(
+            "kij,kej->kei", rot, _EDGE_START[None] * half[:, None, :])  # (k, 12, 3)
+        direction = np.moveaxis(rot[:, :, _EDGE_AXIS], 1, 2)  # (k, 12, 3)
+        length = 2.0 * half[:, _EDGE_AXIS]  # (k, 12)
+        scene = self._rays
+        faces = scene.cast(scene.to_embree(start.reshape(-1, 3)),
+                           direction.reshape(-1, 3).astype(np.float32), length.reshape(-1))
+        crossed = (faces >= 0).reshape(-1, 12).any(axis=1)
+        hit[grasp_idx[crossed]] = True
+        return hit
 
     def _query_mesh(
         self, R: np.ndarray, centres: np.ndarray, near: np.ndarray

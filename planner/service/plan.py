@@ -15,21 +15,27 @@ Steps (paper Algorithm 1; module names in brackets):
 3. For each stable pose with probability >= ``min_prob``, walk the shuffled candidates in fixed
    blocks of ``BLOCK`` grasps, cheapest test first: choose the approach most aligned with the
    downward table normal and check the gripper against the table, the inside of the solid and
-   the masked mesh along the approach [gripper_pose, collision]; P_F by Monte Carlo for the
-   collision-free candidates [robustness], keep P_F > tau; keep grasps whose noise-free jaws
+   the masked mesh along the approach, every gripper box grown by ``clearance_margin``
+   [gripper_pose, collision]; the metric by Monte Carlo for the collision-free candidates
+   [robustness]: P_F (``metric = "pf"``, the paper's) or P_S (``"ps"``: force closure and a
+   collision-free approach per sample, under in-plane object noise), keep metric > tau; keep
+   grasps whose noise-free jaws
    close on two public front faces (their contacts are the grasp's recorded ``contacts``: a
    grasp touches only public surface); stop once ``n`` grasps are accepted. The order of the
    tests does not change which grasps are accepted, only what is computed. Candidate pairs are distinct, so accepted grasps are distinct.
-4. Rank each pose's grasps by P_F (ties: candidate order).
+4. Rank each pose's grasps by the metric (ties: candidate order). Each grasp records ``p_f``
+   and ``p_s``; with ``"ps"`` both come from the same samples (so ``p_s <= p_f``), with
+   ``"pf"`` ``p_s`` is null.
 
 :func:`plan_package` is the public entry point (``ppgp.plan_package``, ``ppgp plan``): it
 returns a :class:`Plan`, the same document as plain JSON values, whose :meth:`Plan.to_json`
 is byte for byte the grasps.json the CLI writes.
 
 Randomness: one ``numpy.random.SeedSequence(seed)`` gives independent streams for the contact
-subsample, the shuffle, and P_F block k (its own generator), so results do not depend on the
-number of workers or the order blocks are computed in. With ``workers > 1`` P_F blocks run in a
-process pool (one RayScene per worker process).
+subsample, the shuffle, P_F block k (its own generator) and, for P_S, block k of the package's
+pose i (its own generator), so results do not depend on the number of workers or the order
+blocks are computed in. With ``workers > 1`` robustness blocks run in a process pool (one
+RayScene, and for P_S one CollisionChecker, per worker process).
 """
 
 from __future__ import annotations
@@ -60,20 +66,33 @@ from planner.service.candidates import (
 from planner.service.collision import (
     DEFAULT_BACKOFF,
     DEFAULT_CLEARANCE,
+    DEFAULT_MARGIN,
+    DEFAULT_TABLE_TOLERANCE,
     FLAG_NAMES,
     CollisionChecker,
 )
 from planner.service.gripper_pose import approach_for_pose, gripper_frames
 from planner.service.rays import RayScene
-from planner.service.robustness import RobustnessParams, close_jaws, probability_force_closure
+from planner.service.robustness import (
+    OBJECT_NOISE,
+    RobustnessParams,
+    close_jaws,
+    probability_force_closure,
+    probability_success,
+)
 from planner.service.subdivide import subdivide
 from planner.validate import check_int, check_real, pool_size
 
 FORMAT = "ppgp.grasps/1"
 BLOCK = 2000
-"""Candidates per P_F block: fixed, so results do not depend on workers or batch sizes."""
+"""Candidates per robustness block: fixed, so results do not depend on workers or batch sizes."""
 
-_STREAM_CONTACTS, _STREAM_SHUFFLE, _STREAM_PF = 0, 1, 2
+_STREAM_CONTACTS, _STREAM_SHUFFLE, _STREAM_PF, _STREAM_PS = 0, 1, 2, 3
+
+METRICS = ("pf", "ps")
+"""The robustness metrics that threshold and rank grasps (``--metric``): P_F, force closure
+under noise (the paper's), and P_S, force closure with a collision-free approach under the
+in-plane noise of the stable pose (:func:`planner.service.robustness.probability_success`)."""
 
 
 @dataclass(frozen=True)
@@ -81,31 +100,39 @@ class PlanParams:
     """Parameters of Algorithm 1 (defaults: DESIGN.md, from the paper unless noted).
 
     n : int >= 1, grasps per stable pose
-    tau : float in [0, 1], keep grasps with P_F > tau
+    tau : float in [0, 1], keep grasps whose metric (P_F or P_S) exceeds tau
+    metric : ``"pf"`` or ``"ps"`` (:data:`METRICS`), the robustness that thresholds and ranks
     eps : float > 0, edge length threshold of the subdivision (m)
     min_prob : float in [0, 1), plan the stable poses with at least this probability
     min_width : float >= 0, narrowest grasp (m); below it the jaws would pinch a sliver
     contact_cap : int >= 1, most candidate contacts (area-weighted subsample above it)
     backoff : float, approach distance checked for collisions (m)
     clearance : float, jaw opening beyond the grasp width (m)
+    clearance_margin : float >= 0, how far the swept gripper boxes keep from the masked surface
+        and the table (m), in the nominal check and in P_S (each box grown by it on every side)
     seed : int >= 0
     robustness : RobustnessParams (samples, mu, sigmas)
     """
 
     n: int = 10000
     tau: float = 0.01
+    metric: str = "pf"
     eps: float = 0.02
     min_prob: float = 0.01
     min_width: float = 0.002
     contact_cap: int = DEFAULT_CAP
     backoff: float = DEFAULT_BACKOFF
     clearance: float = DEFAULT_CLEARANCE
+    clearance_margin: float = DEFAULT_MARGIN
     seed: int = 0
     robustness: RobustnessParams = field(default_factory=RobustnessParams)
 
     def __post_init__(self) -> None:
         check_int(self.n, "--n", "the number of grasps per stable pose", low=1)
         check_real(self.tau, "--tau", "the robustness threshold", 0.0, 1.0, hint="e.g. 0.01")
+        if self.metric not in METRICS:
+            raise PpgpError(f"--metric {self.metric!r}: give pf (force closure under noise) or "
+                            "ps (force closure and a collision-free approach)")
         check_real(self.eps, "--eps", "the edge length threshold in metres", 0.0, low_open=True,
                    hint="e.g. 0.02")
         check_real(self.min_prob, "--min-prob", "the stable pose threshold", 0.0, 1.0,
@@ -119,14 +146,20 @@ class PlanParams:
         check_real(self.clearance, "plan parameter clearance",
                    "the jaw opening beyond the grasp width in metres", 0.0, 1.0,
                    hint="e.g. 0.01")
+        check_real(self.clearance_margin, "--clearance-margin",
+                   "the distance the approach keeps from the part and the table in metres", 0.0,
+                   0.01, hint=f"e.g. {DEFAULT_MARGIN}")
         check_int(self.seed, "--seed", "the seed", low=0)
         if not isinstance(self.robustness, RobustnessParams):
             raise PpgpError(f"plan parameter robustness {self.robustness!r}: give "
                             "RobustnessParams")
 
     def to_dict(self) -> dict:
-        """The parameters as recorded in grasps.json."""
-        return asdict(self)
+        """The parameters as recorded in grasps.json: the fields, with the metric's object
+        noise model in ``robustness.object_noise`` (:data:`OBJECT_NOISE`)."""
+        record = asdict(self)
+        record["robustness"]["object_noise"] = OBJECT_NOISE[self.metric]
+        return record
 
 
 @dataclass(frozen=True)
@@ -161,67 +194,110 @@ def _candidates(package: UploadPackage, gripper: ParallelJawGripper, params: Pla
     return _Candidates(centers, axes, widths, counts), notes
 
 
-# ------------------------------------------------------------------ P_F blocks, in any process
+# ------------------------------------------------------- robustness blocks, in any process
 
-_WORKER_SCENE: dict = {}
-
-
-def _init_worker(vertices: np.ndarray, faces: np.ndarray) -> None:
-    _WORKER_SCENE["scene"] = RayScene(vertices, faces)
+_WORKER: dict = {}
 
 
-def _pf_block(scene: RayScene, roles: np.ndarray, centers: np.ndarray, axes: np.ndarray,
-              max_opening: float, robustness: RobustnessParams,
-              seed: np.random.SeedSequence, only: np.ndarray) -> np.ndarray:
-    return probability_force_closure(scene, roles, centers, axes, max_opening, robustness,
-                                     np.random.default_rng(seed), batch=1000, only=only)
+def _init_worker(vertices: np.ndarray, faces: np.ndarray, checker_args: tuple | None) -> None:
+    _WORKER["scene"] = RayScene(vertices, faces)
+    _WORKER["checker"] = (None if checker_args is None
+                          else CollisionChecker(vertices, faces, *checker_args))
 
 
-def _pf_block_in_worker(args) -> np.ndarray:
-    return _pf_block(_WORKER_SCENE["scene"], *args)
+def _robustness_block(scene: RayScene, checker: CollisionChecker | None, roles: np.ndarray,
+                      centers: np.ndarray, axes: np.ndarray, widths: np.ndarray,
+                      max_opening: float, T_table_part: np.ndarray | None,
+                      robustness: RobustnessParams, seed: np.random.SeedSequence,
+                      only: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+    """(p_f, p_s) of one block: P_F alone (p_s None) without a pose, both with one."""
+    rng = np.random.default_rng(seed)
+    if T_table_part is None:
+        return probability_force_closure(scene, roles, centers, axes, max_opening, robustness,
+                                         rng, batch=1000, only=only), None
+    return probability_success(scene, roles, checker, centers, axes, widths, T_table_part,
+                               robustness, rng, only=only)
 
 
-class _RobustnessCache:
-    """P_F of the candidates, computed on demand and kept for every pose.
+def _robustness_block_in_worker(args):
+    return _robustness_block(_WORKER["scene"], _WORKER["checker"], *args)
 
-    Candidate block k (rows k * BLOCK to (k + 1) * BLOCK) draws its noise from its own stream,
-    for all its rows, whichever rows are evaluated: a candidate's P_F depends only on the seed
-    and its place in the shuffled order, not on which other candidates needed it.
+
+class _Robustness:
+    """The robustness of the candidates, computed on demand, block by block.
+
+    metric ``pf``: P_F of each candidate, independent of the pose, so computed once and kept
+    for every pose; candidate block k (rows k * BLOCK to (k + 1) * BLOCK) draws its noise from
+    its own stream, for all its rows, whichever rows are evaluated.
+    metric ``ps``: P_F and P_S of each candidate in the current pose (:meth:`begin_pose`), from
+    the same in-plane samples (:func:`probability_success`); block k of the package's pose i
+    draws from stream k of pose i's own stream.
+    Either way a candidate's values depend only on the seed, its pose and its place in the
+    shuffled order, not on which other candidates needed them or on the workers.
     """
 
-    def __init__(self, package, candidates, gripper, params, stream, workers):
+    def __init__(self, package, candidates, gripper, params, streams, workers, checker):
         self._package = package
         self._c = candidates
         self._max_opening = gripper.max_opening
         self._robustness = params.robustness
-        self._seeds = stream.spawn(max(1, math.ceil(len(candidates.widths) / BLOCK)))
+        self._blocks = max(1, math.ceil(len(candidates.widths) / BLOCK))
+        self.metric = params.metric
+        if self.metric == "pf":
+            self._seeds = streams[_STREAM_PF].spawn(self._blocks)
+        else:
+            self._pose_streams = streams[_STREAM_PS].spawn(len(package.poses))
         self.scene = RayScene(package.vertices, package.faces)
+        self.checker = checker
+        self._checker_args = (gripper, params.backoff, params.clearance, DEFAULT_TABLE_TOLERANCE,
+                              0.0, params.clearance_margin)
         self.roles = package.roles
         self._workers = workers
         self._pool = None
+        self._T_table_part = None
         self.p_f = np.full(len(candidates.widths), np.nan)
+        self.p_s = None
+
+    def begin_pose(self, index: int, pose) -> None:
+        """Make ``pose`` (the package's pose ``index``) the current one (``ps`` forgets the
+        previous pose's values; ``pf`` keeps its pose-free P_F)."""
+        if self.metric == "ps":
+            self._seeds = self._pose_streams[index].spawn(self._blocks)
+            self._T_table_part = pose.T_table_part
+            self.p_f = np.full(len(self._c.widths), np.nan)
+            self.p_s = np.full(len(self._c.widths), np.nan)
+
+    @property
+    def score(self) -> np.ndarray:
+        """(k,) the metric that thresholds and ranks: P_F or P_S (NaN where not computed)."""
+        return self.p_f if self.metric == "pf" else self.p_s
 
     def compute(self, needed: dict[int, np.ndarray]) -> None:
-        """Make sure P_F is known for ``needed``: block -> (BLOCK,) bool rows of that block."""
+        """Make sure the metric is known for ``needed``: block -> (BLOCK,) bool rows of it."""
         tasks = []
         for block, rows in needed.items():
             span = slice(block * BLOCK, (block + 1) * BLOCK)
-            only = rows & np.isnan(self.p_f[span])
+            only = rows & np.isnan(self.score[span])
             if only.any():
                 tasks.append((block, (self.roles, self._c.centers[span], self._c.axes[span],
-                                      self._max_opening, self._robustness, self._seeds[block],
+                                      self._c.widths[span], self._max_opening,
+                                      self._T_table_part, self._robustness, self._seeds[block],
                                       only)))
         if self._workers > 1 and len(tasks) > 1:
             if self._pool is None:
                 self._pool = ProcessPoolExecutor(
                     self._workers, initializer=_init_worker,
-                    initargs=(self._package.vertices, self._package.faces))
-            results = self._pool.map(_pf_block_in_worker, [args for _, args in tasks])
+                    initargs=(self._package.vertices, self._package.faces,
+                              self._checker_args if self.metric == "ps" else None))
+            results = self._pool.map(_robustness_block_in_worker, [args for _, args in tasks])
         else:
-            results = (_pf_block(self.scene, *args) for _, args in tasks)
-        for (block, args), values in zip(tasks, results):
-            span = np.arange(block * BLOCK, block * BLOCK + len(values))
-            self.p_f[span[args[-1]]] = values[args[-1]]
+            results = (_robustness_block(self.scene, self.checker, *args) for _, args in tasks)
+        for (block, args), (p_f, p_s) in zip(tasks, results):
+            span = np.arange(block * BLOCK, block * BLOCK + len(p_f))
+            rows = span[args[-1]]
+            self.p_f[rows] = p_f[args[-1]]
+            if p_s is not None:
+                self.p_s[rows] = p_s[args[-1]]
 
     def close(self) -> None:
         if self._pool is not None:
@@ -252,15 +328,16 @@ def _collisions(pose, candidates: _Candidates, checker: CollisionChecker, block:
     return checker.check(frames, candidates.widths[span], pose.T_table_part)
 
 
-def _plan_pose(pose, candidates: _Candidates, cache: _RobustnessCache,
+def _plan_pose(pose, candidates: _Candidates, cache: _Robustness,
                checker: CollisionChecker, params: PlanParams, max_opening: float,
                group: int, progress: Callable[[int], None]):
     """The accepted candidates of one pose, in candidate order: indices (k,), nominal contacts
     (k, 2, 3) and normals (k, 2, 3), and the pose's counts.
 
-    Blocks are taken ``group`` at a time (the workers' P_F runs in parallel over a group).
-    Per block the cheap tests come first: the gripper collision tests (table, inside, mesh) on
-    every candidate, then P_F only for the collision-free ones, then the nominal closing.
+    Blocks are taken ``group`` at a time (the workers' robustness runs in parallel over a
+    group). Per block the cheap tests come first: the gripper collision tests (table, inside,
+    mesh) on every candidate, then the metric (P_F or P_S) only for the collision-free ones,
+    then the nominal closing.
     """
     counts = {"evaluated": 0, **{name: 0 for name in FLAG_NAMES}, "robust": 0,
               "not_public": 0, "accepted": 0}
@@ -278,7 +355,7 @@ def _plan_pose(pose, candidates: _Candidates, cache: _RobustnessCache,
                 break
             start = block * BLOCK
             rows = start + np.flatnonzero(result.free)
-            robust = cache.p_f[rows] > params.tau
+            robust = cache.score[rows] > params.tau
             rows = rows[robust]
             closing = close_jaws(cache.scene, candidates.centers[rows], candidates.axes[rows],
                                  max_opening)
@@ -303,8 +380,10 @@ def _plan_pose(pose, candidates: _Candidates, cache: _RobustnessCache,
 
 
 def _grasp_records(pose, chosen: np.ndarray, contacts: np.ndarray, normals: np.ndarray,
-                   candidates: _Candidates, p_f: np.ndarray) -> list[dict]:
-    order = np.argsort(-p_f[chosen], kind="stable")
+                   candidates: _Candidates, cache: _Robustness) -> list[dict]:
+    """The pose's grasps ranked by the metric (ties: candidate order), with ``p_f`` and
+    ``p_s`` (None when the metric is P_F: P_S is then not computed)."""
+    order = np.argsort(-cache.score[chosen], kind="stable")
     index = chosen[order]
     centers, axes, widths = candidates.centers[index], candidates.axes[index], candidates.widths[index]
     approach, theta = approach_for_pose(axes, pose.T_table_part)
@@ -321,7 +400,8 @@ def _grasp_records(pose, chosen: np.ndarray, contacts: np.ndarray, normals: np.n
             "T_part_gripper": frames[rank],
             "contacts": contacts[k],
             "normals": normals[k],
-            "p_f": p_f[i],
+            "p_f": cache.p_f[i],
+            "p_s": None if cache.p_s is None else cache.p_s[i],
         }
         for rank, (k, i) in enumerate(zip(order, index))
     ]
@@ -335,32 +415,34 @@ def plan_grasps(package: UploadPackage, gripper: ParallelJawGripper, params: Pla
     package : UploadPackage (the masked part; the service never sees the true part)
     gripper : ParallelJawGripper
     params : PlanParams
-    workers : int >= 1, processes for P_F (results do not depend on it), at most one per CPU
-        and per P_F block (:func:`planner.validate.pool_size`)
+    workers : int >= 1, processes for P_F or P_S (results do not depend on it), at most one per CPU
+        and per robustness block (:func:`planner.validate.pool_size`)
     timing : record each pose's wall-clock seconds (otherwise ``seconds`` is null, so the
         same inputs give byte-identical documents)
     progress : optional callback(candidates_looked_at, candidates_total) per block
     """
     pool_size(workers, 1)  # refuse a bad count before the work
-    streams = np.random.SeedSequence(params.seed).spawn(3)
+    streams = np.random.SeedSequence(params.seed).spawn(4)
     candidates, notes = _candidates(package, gripper, params, streams)
     workers = pool_size(workers, math.ceil(len(candidates.widths) / BLOCK))
     checker = CollisionChecker(package.vertices, package.faces, gripper,
-                               backoff=params.backoff, clearance=params.clearance)
-    cache = _RobustnessCache(package, candidates, gripper, params, streams[_STREAM_PF], workers)
-    poses = [p for p in package.poses if p.probability >= params.min_prob]
+                               backoff=params.backoff, clearance=params.clearance,
+                               margin=params.clearance_margin)
+    cache = _Robustness(package, candidates, gripper, params, streams, workers, checker)
+    poses = [(i, p) for i, p in enumerate(package.poses) if p.probability >= params.min_prob]
     if not poses:
         raise PpgpError(f"no stable pose of the package has probability >= {params.min_prob}: "
                         "lower --min-prob")
     total = len(candidates.widths)
     records = []
     try:
-        for pose in poses:
+        for index, pose in poses:
             start = time.perf_counter()
+            cache.begin_pose(index, pose)
             chosen, contacts, normals, counts = _plan_pose(
                 pose, candidates, cache, checker, params, gripper.max_opening, workers,
                 (lambda k: progress(k, total)) if progress else (lambda k: None))
-            grasps = _grasp_records(pose, chosen, contacts, normals, candidates, cache.p_f)
+            grasps = _grasp_records(pose, chosen, contacts, normals, candidates, cache)
             records.append({
                 "pose_id": pose.id,
                 "probability": pose.probability,
@@ -429,9 +511,9 @@ class Plan:
     @property
     def poses(self) -> list[dict]:
         """Per planned stable pose: ``pose_id``, ``probability``, ``T_table_part`` (4 x 4),
-        ``counts`` and ``grasps`` (ranked by P_F; each with ``center``, ``axis``, ``width``
-        (m), ``approach``, ``theta`` (rad), ``T_part_gripper`` (4 x 4), ``contacts`` and
-        ``normals`` (2 x 3), ``p_f``)."""
+        ``counts`` and ``grasps`` (ranked by the plan's metric; each with ``center``,
+        ``axis``, ``width`` (m), ``approach``, ``theta`` (rad), ``T_part_gripper`` (4 x 4),
+        ``contacts`` and ``normals`` (2 x 3), ``p_f`` and ``p_s`` (null for metric pf))."""
         return self.document["poses"]
 
 

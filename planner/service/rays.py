@@ -88,15 +88,18 @@ class RayScene:
         points = np.asarray(points, dtype=np.float64)
         return ((points - self.centre) * self.scale).astype(np.float32)
 
-    def cast(self, origins: np.ndarray, directions: np.ndarray, max_distance: float) -> np.ndarray:
+    def cast(self, origins: np.ndarray, directions: np.ndarray,
+             max_distance: float | np.ndarray) -> np.ndarray:
         """The first face each ray hits within ``max_distance``; the raw, fast query.
 
         origins : (k, 3) float32, already in the Embree frame (:meth:`to_embree`)
         directions : (k, 3) float32, unit vectors (not re-normalised here)
-        max_distance : float, metres; hits farther along the ray are misses
+        max_distance : float or (k,) float, metres; hits farther along the ray are misses
         returns face : (k,) int32, -1 for a miss
         """
-        limit = np.full(len(origins), max_distance * self.scale, dtype=np.float32)
+        limit = np.ascontiguousarray(
+            np.broadcast_to(np.asarray(max_distance, dtype=np.float64) * self.scale,
+                            (len(origins),)), dtype=np.float32)
         return self._embree.run(origins, directions, dists=limit)
 
     def first_hits(self, origins: np.ndarray, directions: np.ndarray,

@@ -1,4 +1,4 @@
-"""Robustness P_F: the probability of force closure under pose and friction uncertainty.
+"""Robustness P_F (force closure) and P_S (force closure and a free approach) under noise.
 
 The Monte-Carlo estimate of Dex-Net's RobustPointGraspMetrics3D (paper Section III-A), vectorised
 over grasps and samples. A grasp is a centre ``x`` (3,) and a unit axis ``u`` (3,) from contact 1
@@ -32,6 +32,35 @@ Precision: the noise and the noisy centres and axes are float32, Embree's own pr
 1e-8 m on a 0.1 m part, against 5 mm of noise; float64 made the rotation maths three times
 slower). Face normals and the sign, order and cone tests are float64.
 
+Collision-aware robustness P_S (:func:`probability_success`)
+------------------------------------------------------------
+For a part resting in a stable pose, per sample, with ten float64 standard normals ``z`` per
+sample in this order (the model of the physics check's execution noise,
+:mod:`sim.perturbation`):
+
+* object, in the table plane only (a tilt would push a resting part into the table):
+  ``psi = sigma_object_rotation * z[0]`` about the table normal ``n`` through the centre of
+  mass, and ``t_o = sigma_object_translation * (z[7] e_x + z[8] e_y)`` with ``e_x, e_y`` the
+  table's x and y axes, all in the part frame (rows of ``T_table_part``);
+* gripper, as in P_F: the whole frame ``R`` turned by ``exp(skew(sigma_gripper_rotation *
+  z[1:4]))`` about the grasp centre, the centre moved by ``sigma_gripper_translation * z[4:7]``;
+* friction: ``mu' = max(mu + sigma_mu * z[9], 0)``.
+
+The robot holds the gripper where the plan put it while the part sits moved, so in the moved
+part's frame the gripper is ``R' = Rz(-psi) exp(skew(xi_g)) R`` at ``c' = Rz(-psi) (c + t_g -
+t_o)`` (``Rz`` about ``n``); the table plane is the same plane in that frame (the object noise
+keeps heights). A sample succeeds when the jaws close along ``u' = R' e_y`` from ``c'`` in
+force closure on public surface (the P_F test above, at ``mu'``) AND the gripper at ``(R',
+c')``, at the nominal jaw opening, passes :meth:`CollisionChecker.check
+<planner.service.collision.CollisionChecker.check>` for the pose: approach from above, swept
+boxes (grown by the clearance margin) above the table and free of the masked mesh. The
+collision test runs only on the samples in force closure. :func:`probability_success` returns
+both fractions of the same samples, so ``p_s <= p_f`` for every grasp by construction; with
+every sigma 0 each sample is the nominal grasp exactly, so P_S is 1 or 0, the nominal check.
+This P_F (in-plane object noise) differs from :func:`probability_force_closure` (the paper's
+isotropic object noise, independent of the pose); a plan records which one it used
+(``parameters.robustness.object_noise``).
+
 Determinism: the standard normals are drawn from ``rng`` as float32 in grasp order, an array
 (grasps, 10, samples) per batch in one ``standard_normal`` call; numpy's generator fills
 consecutive calls from one stream, so grasp i always gets the same numbers whatever ``batch``
@@ -50,10 +79,20 @@ import numpy as np
 
 from planner.errors import PpgpError
 from planner.roles import ROLE_PUBLIC
+from planner.service.gripper_pose import approach_for_pose, gripper_frames
 from planner.service.rays import RayScene
 from planner.validate import check_int, check_real
 
 NOISE_PER_SAMPLE = 10  # xi_o (3), xi_g (3), combined translation (3), friction (1)
+"""Standard normals per sample, for P_F and for P_S (whose order the module docstring gives)."""
+
+OBJECT_NOISE = {"pf": "isotropic", "ps": "in_plane"}
+"""The object noise model of each metric: P_F perturbs the object in 3-D about its centre of
+mass (Dex-Net), P_S in the table plane of the stable pose."""
+
+PS_BATCH_COLUMNS = 1 << 15
+"""Most noisy samples (grasps x samples) per vectorised step of P_S (its gripper frames and
+collision boxes take about 1 kB per sample)."""
 
 BATCH_COLUMNS = 1 << 18
 """Most noisy closings (grasps x samples) per vectorised step of P_F: the grasps per step
@@ -292,3 +331,68 @@ def probability_force_closure(scene: RayScene, roles: np.ndarray, centers: np.nd
         success = _successes(scene, public, x, u, mu, max_opening)
         result[start + keep] = success.reshape(-1, s).sum(axis=1) / s
     return result
+
+
+def probability_success(scene: RayScene, roles: np.ndarray, checker, centers: np.ndarray,
+                        axes: np.ndarray, widths: np.ndarray, T_table_part: np.ndarray,
+                        params: RobustnessParams, rng: np.random.Generator,
+                        only: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """P_F and P_S of each grasp in one stable pose, from the same in-plane noise samples.
+
+    scene : RayScene of the masked mesh; roles : (F,) uint8 face roles (``planner.roles``)
+    checker : :class:`planner.service.collision.CollisionChecker` of the same masked mesh (its
+        gripper, back-off, jaw clearance and margin are the ones tested)
+    centers : (n, 3) float, metres; axes : (n, 3) float, unit (contact 1 to contact 2);
+    widths : (n,) float, metres, the grasp widths (the jaws open to the checker's opening)
+    T_table_part : (4, 4) float, the stable pose; the nominal approach is the planner's
+        (:func:`planner.service.gripper_pose.approach_for_pose`)
+    params : RobustnessParams; rng : numpy Generator, advanced by 10 * samples * n float64
+        standard normals, grasp-major (grasp i gets the same numbers whatever ``only`` is)
+    only : optional (n,) bool, evaluate only these grasps (the others get NaN)
+    returns p_f, p_s : (n,) float64 in [0, 1], the fractions of ``params.samples`` samples in
+        force closure, and in force closure with a collision-free gripper (module docstring,
+        "Collision-aware robustness P_S"); ``p_s <= p_f``
+    """
+    max_opening = checker.gripper.max_opening
+    given_axes = np.asarray(axes, dtype=np.float64).reshape(-1, 3)
+    centers, axes = _check_grasps(centers, axes, max_opening)
+    widths = np.asarray(widths, dtype=np.float64).reshape(-1)
+    if len(widths) != len(centers):
+        raise PpgpError(f"{len(widths)} grasp widths for {len(centers)} grasps")
+    wanted = np.ones(len(centers), bool) if only is None else np.asarray(only, bool).reshape(-1)
+    if len(wanted) != len(centers):
+        raise PpgpError(f"{len(wanted)} flags in 'only' for {len(centers)} grasps")
+    T_table_part = np.asarray(T_table_part, dtype=np.float64)
+    public = _public(scene, roles)
+    s = params.samples
+    batch = max(1, PS_BATCH_COLUMNS // s)
+    # the nominal frames exactly as the planner builds them (from the axes as given)
+    frames = gripper_frames(centers, given_axes, approach_for_pose(given_axes, T_table_part)[0])
+    table_x, table_y, up = (T_table_part[i, :3, None] for i in range(3))
+    sigma_o, sigma_g = params.sigma_object_rotation, params.sigma_gripper_rotation
+    sigma_ot, sigma_gt = params.sigma_object_translation, params.sigma_gripper_translation
+    p_f, p_s = np.full(len(centers), np.nan), np.full(len(centers), np.nan)
+    for start in range(0, len(centers), batch):
+        stop = min(start + batch, len(centers))
+        z = rng.standard_normal((stop - start, NOISE_PER_SAMPLE, s))
+        rows = start + np.flatnonzero(wanted[start:stop])
+        if len(rows) == 0:
+            continue
+        z = np.ascontiguousarray(z[rows - start].transpose(1, 0, 2)).reshape(NOISE_PER_SAMPLE, -1)
+        y, w, c = (np.repeat(v.T, s, axis=1) for v in
+                   (frames[rows, :3, 1], frames[rows, :3, 2], centers[rows]))
+        y, w = _rotate(sigma_g * z[1:4], (y, w))
+        c = c + sigma_gt * z[4:7] - sigma_ot * (table_x * z[7] + table_y * z[8])
+        y, w, c = _rotate(-sigma_o * z[0] * up, (y, w, c))
+        mu = np.maximum(params.mu + params.sigma_mu * z[9], 0.0)
+        closed = _successes(scene, public, c, y, mu, max_opening)
+        tried = np.flatnonzero(closed)
+        T = np.zeros((len(tried), 4, 4))
+        T[:, :3, 0] = np.cross(y[:, tried].T, w[:, tried].T)
+        T[:, :3, 1], T[:, :3, 2], T[:, :3, 3] = y[:, tried].T, w[:, tried].T, c[:, tried].T
+        T[:, 3, 3] = 1.0
+        success = np.zeros_like(closed)
+        success[tried] = checker.check(T, np.repeat(widths[rows], s)[tried], T_table_part).free
+        p_f[rows] = closed.reshape(-1, s).sum(axis=1) / s
+        p_s[rows] = success.reshape(-1, s).sum(axis=1) / s
+    return p_f, p_s
