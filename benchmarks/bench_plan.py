@@ -6,11 +6,13 @@ Run by hand (one BLAS thread, as the planner's workers use):
     OMP_NUM_THREADS=1 python benchmarks/bench_plan.py --coverage # every shared part x method
 
 The speed table plans the most probable stable pose of unmasked packages at n = 10,000 and
-25 samples on the built-in parts and six shared parts, and prints per part: faces, candidate
-generation seconds, P_F grasps per second (25 samples, one process), seconds for the pose,
-candidates evaluated per second (candidates looked at over the pose's seconds, which include
-subdivision and candidate generation), seconds per returned grasp (the pose's seconds over the
-grasps it returned), and the process's peak memory. ``--coverage`` masks every shared
+25 samples on the built-in parts and six shared parts, and prints per part: faces, P_F grasps
+per second (25 samples, one process), P_S grasps per second (25 samples, one process, on
+collision-free candidates of the pose), seconds for the pose with ``--metric pf`` (one
+process) and with ``--metric ps`` (``--ps-workers``, default 2), candidates evaluated per second
+and seconds per returned grasp (both of the pf plan; the pose's seconds include subdivision
+and candidate generation), and the process's peak memory. ``--margin`` sets the clearance
+margin of every plan (default: the planner's). ``--coverage`` masks every shared
 part with a box label over the first third of its longest axis with each method and plans all
 poses at ``--n`` grasps (default 1,000), printing how many grasps each returns.
 """
@@ -34,9 +36,15 @@ from planner.owner.part import load_part
 from planner.owner.stable_poses import part_stable_poses
 from planner.owner.upload import build_package
 from planner.service.candidates import antipodal_pairs, candidate_contacts, grasps_from_pairs
+from planner.service.collision import CollisionChecker
+from planner.service.gripper_pose import approach_for_pose, gripper_frames
 from planner.service.plan import PlanParams, plan_grasps
 from planner.service.rays import RayScene
-from planner.service.robustness import RobustnessParams, probability_force_closure
+from planner.service.robustness import (
+    RobustnessParams,
+    probability_force_closure,
+    probability_success,
+)
 from planner.service.subdivide import subdivide
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "parts"
@@ -58,12 +66,17 @@ def peak_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
-def pf_rate(package, gripper, count=20000) -> float:
-    """P_F grasps per second (25 samples, one process) on the package's first candidates."""
+def first_candidates(package, gripper, count=20000):
+    """(centers, axes, widths) of the package's first ``count`` antipodal candidates."""
     v, f, r, _ = subdivide(package.vertices, package.faces, package.roles, 0.02)
     contacts = candidate_contacts(v, f, r, np.random.default_rng(0))
     pairs, _ = antipodal_pairs(contacts, 0.002, gripper.max_opening, 0.5)
-    centers, axes, _ = grasps_from_pairs(contacts, pairs[:count])
+    return grasps_from_pairs(contacts, pairs[:count])
+
+
+def pf_rate(package, gripper, count=20000) -> float:
+    """P_F grasps per second (25 samples, one process) on the package's first candidates."""
+    centers, axes, _ = first_candidates(package, gripper, count)
     scene = RayScene(package.vertices, package.faces)
     start = time.perf_counter()
     probability_force_closure(scene, package.roles, centers, axes, gripper.max_opening,
@@ -71,36 +84,67 @@ def pf_rate(package, gripper, count=20000) -> float:
     return len(centers) / (time.perf_counter() - start)
 
 
-def speed_table(gripper) -> None:
+def ps_rate(package, gripper, margin, count=2000) -> float:
+    """P_S grasps per second (25 samples, one process) on up to ``count`` candidates that pass
+    the nominal collision check in the most probable pose (the ones a plan computes it for)."""
+    centers, axes, widths = first_candidates(package, gripper)
+    pose = package.poses[0].T_table_part
+    checker = CollisionChecker(package.vertices, package.faces, gripper, margin=margin)
+    frames = gripper_frames(centers, axes, approach_for_pose(axes, pose)[0])
+    free = np.flatnonzero(checker.check(frames, widths, pose).free)[:count]
+    scene = RayScene(package.vertices, package.faces)
+    start = time.perf_counter()
+    probability_success(scene, package.roles, checker, centers[free], axes[free], widths[free],
+                        pose, RobustnessParams(), np.random.default_rng(0))
+    return len(free) / (time.perf_counter() - start)
+
+
+def plan_top_pose(package, gripper, workers, **params) -> tuple[dict, float]:
+    """The plan of the most probable pose at n = 10,000 and its wall-clock seconds."""
+    top = package.poses[0].probability
+    start = time.perf_counter()
+    document = plan_grasps(package, gripper, PlanParams(n=10000, min_prob=top, **params),
+                           workers=workers)
+    return document, time.perf_counter() - start
+
+
+def speed_table(gripper, margin, ps_workers) -> None:
     files = shared_files()
     specs = [f"builtin:{n}" for n in BUILTIN_NAMES] + [str(files[n]) for n in SPEED_SHARED]
-    print(f"{'part':28s} {'faces':>6s} {'P_F/s':>8s} {'pose s':>7s} {'cand/s':>8s} "
-          f"{'grasps':>6s} {'s/grasp':>8s} {'peak MB':>8s}")
-    pose_seconds, rates = [], []
+    print(f"{'part':28s} {'faces':>6s} {'P_F/s':>8s} {'P_S/s':>7s} {'pf s':>6s} {'ps s':>6s} "
+          f"{'cand/s':>8s} {'grasps':>6s} {'s/grasp':>8s} {'peak MB':>8s}")
+    pf_seconds, ps_seconds, rates, ps_rates = [], [], [], []
     for spec in specs:
         part = load_part(spec)
         package = package_of(part, np.zeros(len(part.mesh.faces), bool), "delete")
         rate = pf_rate(package, gripper)
-        top = package.poses[0].probability
-        start = time.perf_counter()
-        document = plan_grasps(package, gripper, PlanParams(n=10000, min_prob=top))
-        seconds = time.perf_counter() - start
+        s_rate = ps_rate(package, gripper, margin)
+        document, seconds = plan_top_pose(package, gripper, 1, clearance_margin=margin)
+        ps_document, ps_secs = plan_top_pose(package, gripper, ps_workers, metric="ps",
+                                             clearance_margin=margin)
         cand = document["candidates"]
         pose = document["poses"][0]
         grasps = len(pose["grasps"])
-        pose_seconds.append(seconds)
+        pf_seconds.append(seconds)
+        ps_seconds.append(ps_secs)
         rates.append(rate)
+        ps_rates.append(s_rate)
         per = f"{seconds / grasps:8.5f}" if grasps else "       -"
         evaluated = pose["counts"]["evaluated"]
-        print(f"{part.name:28s} {len(part.mesh.faces):6d} {rate:8.0f} {seconds:7.2f} "
-              f"{evaluated / seconds:8.0f} {grasps:6d} {per} {peak_mb():8.0f}   "
-              f"({cand['antipodal']} antipodal candidates, {evaluated} evaluated)")
+        ps_grasps = len(ps_document["poses"][0]["grasps"])
+        print(f"{part.name:28s} {len(part.mesh.faces):6d} {rate:8.0f} {s_rate:7.0f} "
+              f"{seconds:6.2f} {ps_secs:6.2f} {evaluated / seconds:8.0f} {grasps:6d} {per} "
+              f"{peak_mb():8.0f}   ({cand['antipodal']} antipodal candidates, {evaluated} "
+              f"evaluated; ps: {ps_grasps} grasps)")
     print(f"P_F: median {statistics.median(rates):.0f} grasps/s, slowest {min(rates):.0f}; "
-          f"one pose at n = 10000: median {statistics.median(pose_seconds):.2f} s, worst "
-          f"{max(pose_seconds):.2f} s; peak memory {peak_mb():.0f} MB")
+          f"P_S: median {statistics.median(ps_rates):.0f} grasps/s, slowest "
+          f"{min(ps_rates):.0f}; one pose at n = 10000: pf median "
+          f"{statistics.median(pf_seconds):.2f} s, worst {max(pf_seconds):.2f} s; ps "
+          f"({ps_workers} workers) median {statistics.median(ps_seconds):.2f} s, worst "
+          f"{max(ps_seconds):.2f} s; peak memory {peak_mb():.0f} MB")
 
 
-def coverage_run(gripper, n: int) -> None:
+def coverage_run(gripper, n: int, margin: float) -> None:
     empty = 0
     for name, path in shared_files().items():
         part = load_part(path)
@@ -108,7 +152,7 @@ def coverage_run(gripper, n: int) -> None:
         for method in METHODS:
             start = time.perf_counter()
             document = plan_grasps(package_of(part, first_third(part), method), gripper,
-                                   PlanParams(n=n))
+                                   PlanParams(n=n, clearance_margin=margin))
             counts = [len(p["grasps"]) for p in document["poses"]]
             empty += sum(counts) == 0
             row.append(f"{method} {sum(counts):6d} in {time.perf_counter() - start:5.1f} s")
@@ -121,12 +165,14 @@ def main() -> None:
     parser.add_argument("--coverage", action="store_true")
     parser.add_argument("--n", type=int, default=1000)
     parser.add_argument("--gripper", default="franka_hand")
+    parser.add_argument("--margin", type=float, default=PlanParams().clearance_margin)
+    parser.add_argument("--ps-workers", type=int, default=2)
     args = parser.parse_args()
     gripper = load_gripper(args.gripper)
     if args.coverage:
-        coverage_run(gripper, args.n)
+        coverage_run(gripper, args.n, args.margin)
     else:
-        speed_table(gripper)
+        speed_table(gripper, args.margin, args.ps_workers)
 
 
 if __name__ == "__main__":

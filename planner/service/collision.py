@@ -69,10 +69,12 @@ DEFAULT_BACKOFF = 0.10
 DEFAULT_CLEARANCE = 0.01
 """Extra jaw opening over the grasp width (m), split evenly between the two fingers."""
 
-DEFAULT_MARGIN = 0.002
+DEFAULT_MARGIN = 0.0
 """How far (m) the grown gripper boxes keep the approach from the masked surface and the
-table in planning (``--clearance-margin``): about the 0.4-2.4 mm the physics body's convex
-pieces bulge past the true surface (provisional; see docs/method.md)."""
+table in planning (``--clearance-margin``). The physics body's convex pieces bulge 0.4-2.4 mm
+past the true surface, which argues for about 2 mm; but any margin on the table empties the
+top pose of parts whose fingertips pass at the table (built-in flange: 150 grasps at 0, none at
+0.5 mm), so the default stays 0 until grasps may slide along the pads (docs/method.md)."""
 
 DEFAULT_TABLE_TOLERANCE = 1e-6
 """How far below the table plane a gripper corner may be before it collides (m)."""

@@ -27,11 +27,19 @@ def gripper_option(func):
 @click.option("--n", type=int, default=DEFAULTS.n, show_default=True,
               help="Grasps per stable pose.")
 @click.option("--tau", type=float, default=DEFAULTS.tau, show_default=True,
-              help="Keep grasps with P_F > tau.")
+              help="Keep grasps whose metric (P_F or P_S) is above tau.")
+@click.option("--metric", default=DEFAULTS.metric, show_default=True, metavar="pf|ps",
+              help="Robustness that thresholds and ranks: pf, force closure under noise (the "
+                   "paper's); ps, force closure and a collision-free approach under the "
+                   "stable pose's in-plane noise (records p_f and p_s from the same samples).")
+@click.option("--clearance-margin", type=float, default=DEFAULTS.clearance_margin,
+              show_default=True,
+              help="Distance (m) the swept gripper boxes keep from the masked part and the "
+                   "table, in the collision check and in P_S.")
 @click.option("--eps", type=float, default=DEFAULTS.eps, show_default=True,
               help="Subdivide until no edge is longer than this (m).")
 @click.option("--samples", type=int, default=DEFAULTS.robustness.samples, show_default=True,
-              help=f"Monte-Carlo samples per P_F (at most {MAX_SAMPLES}).")
+              help=f"Monte-Carlo samples per grasp for P_F or P_S (at most {MAX_SAMPLES}).")
 @click.option("--mu", type=float, default=DEFAULTS.robustness.mu, show_default=True,
               help=f"Mean friction coefficient, in [0, {MAX_MU:g}].")
 @click.option("--min-prob", type=float, default=DEFAULTS.min_prob, show_default=True,
@@ -45,14 +53,15 @@ def gripper_option(func):
                    "no longer byte-identical across runs).")
 @click.option("-o", "--output", type=click.Path(dir_okay=False), required=True,
               help="Where to write grasps.json (format ppgp.grasps/1, see docs/formats.md).")
-def plan_command(package_path, gripper, n, tau, eps, samples, mu, min_prob, seed, workers,
-                 timing, output):
+def plan_command(package_path, gripper, n, tau, metric, clearance_margin, eps, samples, mu,
+                 min_prob, seed, workers, timing, output):
     """Plan robust, collision-free grasps for each stable pose of PACKAGE (part.ppgp).
 
     The planner sees the upload package and nothing else: the masked mesh, its face roles and
-    the stable poses. Grasps touch public faces only and are ranked by P_F.
+    the stable poses. Grasps touch public faces only and are ranked by the metric.
     """
-    params = PlanParams(n=n, tau=tau, eps=eps, min_prob=min_prob, seed=seed,
+    params = PlanParams(n=n, tau=tau, metric=metric, eps=eps, min_prob=min_prob, seed=seed,
+                        clearance_margin=clearance_margin,
                         robustness=RobustnessParams(samples=samples, mu=mu))
     pool_size(workers, 1)  # a bad count is refused before the package is read
     package = read_package(package_path)
@@ -77,5 +86,6 @@ def plan_command(package_path, gripper, n, tau, eps, samples, mu, min_prob, seed
         say(f"pose {pose['pose_id']} (p = {pose['probability']:.3f}): {k['accepted']} grasps "
             f"from {k['evaluated']} candidates ({k['table_collision']} hit the table, "
             f"{k['mesh_collision'] + k['inside']} the part; of the rest {k['robust']} have "
-            f"P_F > {tau} and {k['not_public']} of those close on mask surface)")
+            f"{'P_F' if metric == 'pf' else 'P_S'} > {tau} and {k['not_public']} of those close "
+            "on mask surface)")
     say(f"-> {output}")

@@ -1,0 +1,195 @@
+"""Collision-aware robustness P_S and the clearance margin (planner.service.robustness, plan)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import trimesh
+
+from grippers import load_gripper
+from planner.owner.masking import mask_part
+from planner.owner.part import load_part
+from planner.owner.stable_poses import part_stable_poses
+from planner.owner.upload import build_package
+from planner.package import write_package
+from planner.roles import ROLE_PUBLIC
+from planner.service.collision import CollisionChecker
+from planner.service.gripper_pose import approach_for_pose, gripper_frames
+from planner.service.plan import BLOCK, PlanParams, _candidates, plan_grasps
+from planner.service.rays import RayScene
+from planner.service.robustness import (
+    RobustnessParams,
+    close_jaws,
+    force_closure,
+    probability_success,
+)
+from tests.helpers import assert_user_error, run_cli
+
+GRIPPER = load_gripper("franka_hand")  # fingers 54 x 20 x 12 mm, tips 9 mm below the centre
+QUIET = RobustnessParams(sigma_object_translation=0.0, sigma_object_rotation=0.0,
+                         sigma_gripper_translation=0.0, sigma_gripper_rotation=0.0,
+                         sigma_mu=0.0)
+UPRIGHT = np.eye(4)  # part frame = table frame: the table is z = 0 of the part frame
+
+# A block 30 (x) by 60 (y) by 40 (z) mm on the table, grasped across y at 30 mm height: width
+# 60 mm, jaws open to 70 mm, so the fingers' outer faces are at y = +-47 mm and their tips at
+# z = 21 mm. The jaws start closing at y = +-40 mm (half of franka's 80 mm), inside the
+# fingers, so a wall beyond y = 47 mm is invisible to the jaws (to P_F) but not to the fingers.
+CENTER = np.array([[0.0, 0.0, 0.030]])
+AXIS = np.array([[0.0, 1.0, 0.0]])
+WIDTH = np.array([0.060])
+FINGER_OUTER = 0.047
+
+
+def _box(lo, hi):
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    return trimesh.creation.box(hi - lo, trimesh.transformations.translation_matrix((lo + hi) / 2))
+
+
+def _block(wall_gap: float | None = None, height: float = 0.040):
+    """The block, plus a 5 mm wall ``wall_gap`` beyond finger 2's outer face (None: no wall)."""
+    parts = [_box((-0.015, -0.030, 0.0), (0.015, 0.030, height))]
+    if wall_gap is not None:
+        y = FINGER_OUTER + wall_gap
+        parts.append(_box((-0.040, y, 0.0), (0.040, y + 0.005, 0.060)))
+    mesh = trimesh.util.concatenate(parts)
+    return mesh, RayScene(mesh.vertices, mesh.faces), np.full(len(mesh.faces), ROLE_PUBLIC,
+                                                               np.uint8)
+
+
+def _ps(mesh, scene, roles, params, margin=0.0, center=CENTER, seed=0):
+    checker = CollisionChecker(mesh.vertices, mesh.faces, GRIPPER, margin=margin)
+    return probability_success(scene, roles, checker, center, AXIS, WIDTH, UPRIGHT, params,
+                               np.random.default_rng(seed))
+
+
+def test_a_wall_beside_the_finger_lowers_p_s_not_p_f():
+    # noise small enough that the fingers' 5 mm standoff from the block is rarely used up
+    params = RobustnessParams(samples=400, sigma_object_translation=0.002,
+                              sigma_gripper_translation=0.002, sigma_object_rotation=0.02,
+                              sigma_gripper_rotation=0.02)
+    wall = _block(wall_gap=0.001)  # 1 mm beyond finger 2
+    p_f_wall, p_s_wall = _ps(*wall, params)
+    p_f_open, p_s_open = _ps(*_block(), params)
+    # the same samples: the wall is outside the jaws' travel, so force closure is unchanged
+    assert p_f_wall[0] == p_f_open[0] == 1.0
+    assert _ps(*wall, QUIET)[1][0] == 1.0  # nominally free
+    assert p_s_open[0] > 0.8
+    assert p_s_wall[0] < p_s_open[0] - 0.3
+    assert p_s_wall[0] < p_f_wall[0] - 0.4
+
+
+def test_the_margin_refuses_a_sweep_within_it_and_zero_accepts_it():
+    wall = _block(wall_gap=0.0015)  # the wall 1.5 mm from finger 2
+    assert _ps(*wall, QUIET, margin=0.0)[1][0] == 1.0
+    assert _ps(*wall, QUIET, margin=0.002)[1][0] == 0.0
+    assert _ps(*wall, QUIET, margin=0.001)[1][0] == 1.0
+    # the table: fingertips 1.5 mm above it (grasp centre at 9 + 1.5 mm)
+    low = _block(height=0.020)
+    center = np.array([[0.0, 0.0, 0.0105]])
+    assert _ps(*low, QUIET, margin=0.0, center=center)[1][0] == 1.0
+    assert _ps(*low, QUIET, margin=0.002, center=center)[1][0] == 0.0
+    # the nominal check refuses it for the table, the planner's test
+    frames = gripper_frames(center, AXIS, approach_for_pose(AXIS, UPRIGHT)[0])
+    result = CollisionChecker(low[0].vertices, low[0].faces, GRIPPER, margin=0.002).check(
+        frames, WIDTH, UPRIGHT)
+    assert result.table_collision[0]
+
+
+@pytest.fixture(scope="module")
+def bracket():
+    """Candidates of the slotted bracket (unmasked) in its most probable pose."""
+    part = load_part("builtin:slotted_bracket")
+    package = build_package(part, mask_part(part, np.zeros(len(part.mesh.faces), bool),
+                                            "delete"), part_stable_poses(part))
+    candidates, _ = _candidates(package, GRIPPER, PlanParams(),
+                                np.random.SeedSequence(0).spawn(3))
+    take = slice(0, 600)
+    return (package, candidates.centers[take], candidates.axes[take],
+            candidates.widths[take])
+
+
+def test_zero_noise_p_s_is_the_nominal_check(bracket):
+    package, centers, axes, widths = bracket
+    pose = package.poses[0].T_table_part
+    scene = RayScene(package.vertices, package.faces)
+    checker = CollisionChecker(package.vertices, package.faces, GRIPPER)
+    p_f, p_s = probability_success(scene, package.roles, checker, centers, axes, widths, pose,
+                                   QUIET, np.random.default_rng(0))
+    frames = gripper_frames(centers, axes, approach_for_pose(axes, pose)[0])
+    free = checker.check(frames, widths, pose).free
+    closing = close_jaws(scene, centers, axes, GRIPPER.max_opening)
+    faces = closing.faces
+    public = np.all(faces >= 0, axis=1) & np.all(
+        package.roles[np.maximum(faces, 0)] == ROLE_PUBLIC, axis=1)
+    front = ((np.einsum("ij,ij->i", closing.normals[:, 0], axes) < 0)
+             & (np.einsum("ij,ij->i", closing.normals[:, 1], axes) > 0))
+    closed = public & front & force_closure(closing.contacts[:, 0], closing.contacts[:, 1],
+                                            closing.normals[:, 0], closing.normals[:, 1], 0.5)
+    assert set(np.unique(p_s)) == {0.0, 1.0}
+    np.testing.assert_array_equal(p_s, (free & closed).astype(float))
+    np.testing.assert_array_equal(p_f, closed.astype(float))
+
+
+def test_p_s_never_exceeds_p_f_and_only_subsets_are_evaluated(bracket):
+    package, centers, axes, widths = bracket
+    pose = package.poses[0].T_table_part
+    scene = RayScene(package.vertices, package.faces)
+    checker = CollisionChecker(package.vertices, package.faces, GRIPPER)
+    p_f, p_s = probability_success(scene, package.roles, checker, centers, axes, widths, pose,
+                                   RobustnessParams(), np.random.default_rng(3))
+    assert np.all(p_s <= p_f) and p_s.max() > 0 and np.any(p_s < p_f)
+    only = np.arange(len(centers)) % 3 == 0
+    q_f, q_s = probability_success(scene, package.roles, checker, centers, axes, widths, pose,
+                                   RobustnessParams(), np.random.default_rng(3), only=only)
+    np.testing.assert_array_equal(q_s[only], p_s[only])
+    np.testing.assert_array_equal(q_f[only], p_f[only])
+    assert np.isnan(q_s[~only]).all()
+
+
+def test_a_ps_plan_ranks_by_p_s_records_both_and_its_noise_model(bracket):
+    package = bracket[0]
+    document = plan_grasps(package, GRIPPER, PlanParams(n=40, metric="ps"))
+    assert document["parameters"]["metric"] == "ps"
+    assert document["parameters"]["robustness"]["object_noise"] == "in_plane"
+    assert document["parameters"]["clearance_margin"] == PlanParams().clearance_margin == 0.0
+    grasps = [g for pose in document["poses"] for g in pose["grasps"]]
+    assert grasps
+    for pose in document["poses"]:
+        p_s = [g["p_s"] for g in pose["grasps"]]
+        assert p_s == sorted(p_s, reverse=True) and all(p > 0.01 for p in p_s)
+    assert all(g["p_s"] <= g["p_f"] for g in grasps)
+    pf_plan = plan_grasps(package, GRIPPER, PlanParams(n=40))
+    assert pf_plan["parameters"]["robustness"]["object_noise"] == "isotropic"
+    assert all(g["p_s"] is None for pose in pf_plan["poses"] for g in pose["grasps"])
+
+
+@pytest.fixture(scope="module")
+def bracket_file(tmp_path_factory, bracket):
+    path = tmp_path_factory.mktemp("ps") / "bracket.ppgp"
+    write_package(path, bracket[0])
+    return path
+
+
+def test_ps_same_seed_same_bytes_and_workers_do_not_matter(bracket_file, tmp_path):
+    runs = (("a", []), ("b", ["--workers", "2"]), ("c", ["--seed", "1"]))
+    for name, extra in runs:
+        result = run_cli("plan", bracket_file, "--metric", "ps", "--n", "50", "--samples", "5",
+                         "--min-prob", "0.2", *extra, "-o", tmp_path / f"{name}.json")
+        assert result.exit_code == 0, result.stderr
+    a, b, c = ((tmp_path / f"{k}.json").read_bytes() for k, _ in runs)
+    assert a == b and a != c
+    # more than one block of candidates: two workers computed the first two blocks at once
+    assert json.loads(a)["candidates"]["antipodal"] > 2 * BLOCK
+
+
+@pytest.mark.parametrize("args, fragment", [
+    (["--clearance-margin", "-0.001"], "--clearance-margin"),
+    (["--clearance-margin", "0.5"], "--clearance-margin"),
+    (["--metric", "pq"], "--metric"),
+])
+def test_bad_metric_or_margin_give_one_line(bracket_file, tmp_path, args, fragment):
+    assert_user_error(run_cli("plan", bracket_file, *args, "-o", tmp_path / "g.json"), fragment)
+    assert not (tmp_path / "g.json").exists()
