@@ -111,13 +111,20 @@ def bracket():
             candidates.widths[take])
 
 
-def test_zero_noise_p_s_is_the_nominal_check(bracket):
+def _bracket_ps(bracket, params, seed, only=None):
+    """(p_f, p_s) of the bracket's candidates in its top pose, and what they were made from."""
     package, centers, axes, widths = bracket
     pose = package.poses[0].T_table_part
     scene = RayScene(package.vertices, package.faces)
     checker = CollisionChecker(package.vertices, package.faces, GRIPPER)
     p_f, p_s = probability_success(scene, package.roles, checker, centers, axes, widths, pose,
-                                   QUIET, np.random.default_rng(0))
+                                   params, np.random.default_rng(seed), only=only)
+    return p_f, p_s, (scene, checker, pose)
+
+
+def test_zero_noise_p_s_is_the_nominal_check(bracket):
+    package, centers, axes, widths = bracket
+    p_f, p_s, (scene, checker, pose) = _bracket_ps(bracket, QUIET, 0)
     frames = gripper_frames(centers, axes, approach_for_pose(axes, pose)[0])
     free = checker.check(frames, widths, pose).free
     closing = close_jaws(scene, centers, axes, GRIPPER.max_opening)
@@ -134,16 +141,10 @@ def test_zero_noise_p_s_is_the_nominal_check(bracket):
 
 
 def test_p_s_never_exceeds_p_f_and_only_subsets_are_evaluated(bracket):
-    package, centers, axes, widths = bracket
-    pose = package.poses[0].T_table_part
-    scene = RayScene(package.vertices, package.faces)
-    checker = CollisionChecker(package.vertices, package.faces, GRIPPER)
-    p_f, p_s = probability_success(scene, package.roles, checker, centers, axes, widths, pose,
-                                   RobustnessParams(), np.random.default_rng(3))
+    p_f, p_s, _ = _bracket_ps(bracket, RobustnessParams(), 3)
     assert np.all(p_s <= p_f) and p_s.max() > 0 and np.any(p_s < p_f)
-    only = np.arange(len(centers)) % 3 == 0
-    q_f, q_s = probability_success(scene, package.roles, checker, centers, axes, widths, pose,
-                                   RobustnessParams(), np.random.default_rng(3), only=only)
+    only = np.arange(len(p_f)) % 3 == 0
+    q_f, q_s, _ = _bracket_ps(bracket, RobustnessParams(), 3, only=only)
     np.testing.assert_array_equal(q_s[only], p_s[only])
     np.testing.assert_array_equal(q_f[only], p_f[only])
     assert np.isnan(q_s[~only]).all()
