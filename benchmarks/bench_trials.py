@@ -21,7 +21,7 @@ parts, three of them with many coacd pieces) it
    ``ppgp simulate --noise ... --repeats ... --tug-k ...``, and reports wall-clock and CPU
    trials per second (settling included), the mean steps per trial, the outcome counts, the
    success rate and the trial-level ROC AUC of P_F against success
-   (:func:`sim.evaluation.metrics.roc_auc`, "-" when every trial has the same outcome).
+   (:func:`sim.evaluation.calibration.roc_auc`, "-" when every trial has the same outcome).
 
 It prints wall-clock and process CPU rates: on a machine shared with other jobs the CPU rate is
 the fair one.
@@ -47,7 +47,7 @@ from planner.owner.stable_poses import part_stable_poses
 from planner.owner.upload import build_package
 from planner.service.plan import PlanParams, plan_grasps
 from sim.body import DEFAULT_MU, DEFAULT_THRESHOLD, DEFAULT_TUG_K, prepare_part_body
-from sim.evaluation.metrics import roc_auc
+from sim.evaluation.calibration import roc_auc
 from sim.perturbation import NOISE_MODES, noise_settings
 from sim.simulate import trial_seed
 from sim.trial import TrialSettings, run_trial, settle_pose
