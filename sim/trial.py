@@ -3,7 +3,11 @@
 :func:`run_trial` is a pure function of (part body, gripper, pose, grasp, settings, seed) to
 one JSON-ready row. Every call rebuilds the scene from scratch (``resetSimulation`` on this
 process's :class:`sim.world.World`, then plane, part, gripper) and never uses
-saveState/restoreState, so the same inputs give the same row (bitwise, every key but ``wall_time``) in any process. The
+saveState/restoreState, so the same inputs give the same row (bitwise, every key but
+``wall_time``) in any process and in any order of trials. Keeping the bodies loaded and
+resetting their poses, velocities, joints, friction and contacts, or restoring a state saved
+after the build, was measured not to: a reset part keeps rigid-body state that PyBullet's reset
+calls do not set, and 78 of 80 rows changed (docs/benchmarks.md, "Trials"). The
 settling (step 1) depends on the pose only: :func:`settle_pose` computes it in a scene of its
 own, a runner does so once per pose and passes it to every trial of the pose (``settled=``),
 and a trial given none settles first itself, with the same result.

@@ -218,6 +218,28 @@ def test_the_same_inputs_give_the_same_row_in_another_process(box_body, resting)
     assert here[0]["pose_id"] == 3 and here[0]["seed"] == 7 and here[0]["grasp_id"] == 0
 
 
+def test_a_row_does_not_depend_on_the_trials_run_before_it_in_the_process(box, box_body,
+                                                                          resting, cache):
+    # the scene is rebuilt per trial (module docstring): a trial of another body (a 12 kg box
+    # that drops) and another lift of this box in between, all from poses settled once as the
+    # runner does, leave nothing behind that changes the row (keeping the bodies loaded and
+    # resetting them did: docs/benchmarks.md, "Trials")
+    heavy = prepare_part_body(box, cache_dir=cache, density=12.0 / box.volume)
+    settled = {b: settle_pose(b, resting.tolist(), SETTINGS) for b in (box_body, heavy)}
+    grasp = _grasp([0.01, 0, 0], _across(resting), 0.04, resting)
+    other = _grasp([-0.015, 0, 0], _across(resting), 0.04, resting)
+
+    def trial(body, g):
+        return run_trial(body, FRANKA.to_dict(), 0, resting.tolist(), g, SETTINGS, 5,
+                         settled[body])
+
+    first = trial(box_body, grasp)
+    assert trial(heavy, grasp)["outcome"] == "dropped_in_lift"
+    assert trial(box_body, other)["outcome"] == "success"
+    again = trial(box_body, grasp)
+    assert first["outcome"] == "success" and _strip(again) == _strip(first)
+
+
 def test_inputs_are_small_and_picklable(box_body):
     assert pickle.loads(pickle.dumps(box_body)) == box_body
     assert pickle.loads(pickle.dumps(SETTINGS)) == SETTINGS
