@@ -74,9 +74,21 @@ def pytest_configure(config) -> None:
         raise pytest.UsageError(f"{REQUIRE_ENV}=1 and {MISSING}")
 
 
+LONGEST_FIRST = ("test_evaluate.py", "test_privacy_end_to_end.py", "test_simulate.py",
+                 "test_plan.py", "test_api.py", "test_cli.py", "test_without_shared_parts.py",
+                 "test_masking.py", "test_trial.py")
+"""The test files that take longest (a minute or more each on 2 cores, from a run's
+``--junitxml`` times), longest first: they start first, so that pytest-xdist's two workers
+(``--dist loadfile --no-loadscope-reorder``, a file at a time, in collection order) do not end
+with one of them alone on a long file."""
+
+
 def pytest_collection_modifyitems(config, items) -> None:
-    """Without the corpus, the tests marked ``shared_parts`` skip with :data:`MISSING`
-    (ahead of any other skip mark, e.g. pytest's for an empty parameter set)."""
+    """The files of :data:`LONGEST_FIRST` first (the others keep their order); without the
+    corpus, the tests marked ``shared_parts`` skip with :data:`MISSING` (ahead of any other
+    skip mark, e.g. pytest's for an empty parameter set)."""
+    rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))
     if MISSING:
         skip = pytest.mark.skip(reason=MISSING)
         for item in items:
