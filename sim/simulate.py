@@ -110,7 +110,8 @@ class GraspsFile:
     JSON form as in the file; backoff, clearance : float (m), the plan's collision parameters;
     robustness : dict or None, the plan's ``parameters.robustness`` (P_F's noise model: ``mu``
     and the ``sigma_*`` of :class:`planner.service.robustness.RobustnessParams`), None if the
-    file records none; poses : tuple of dict ``{pose_id: int, T_table_part: (4, 4) float, grasps: list of the
+    file records none; metric : str, the plan's ``parameters.metric`` (``"pf"`` for a file
+    that records none), which ranks its grasps; poses : tuple of dict ``{pose_id: int, T_table_part: (4, 4) float, grasps: list of the
     file's grasp dicts}`` in file order.
     """
 
@@ -123,6 +124,7 @@ class GraspsFile:
     backoff: float
     clearance: float
     robustness: dict | None
+    metric: str
     poses: tuple
 
 
@@ -212,6 +214,9 @@ def read_grasps(source: str | os.PathLike | Mapping | Plan) -> GraspsFile:
         if not _is_number(value) or not 0.0 <= value <= 1.0:
             fail(f"'parameters.{name}' must be a distance in [0, 1] m (got {_show(value)})")
     robustness = _robustness(parameters.get("robustness"), fail)
+    metric = parameters.get("metric", "pf")
+    if metric not in ("pf", "ps"):
+        fail(f"'parameters.metric' must be \"pf\" or \"ps\" (got {_show(metric)})")
     poses = document.get("poses")
     if not isinstance(poses, list) or not poses:
         fail("'poses' must be a non-empty list")
@@ -248,6 +253,11 @@ def read_grasps(source: str | os.PathLike | Mapping | Plan) -> GraspsFile:
             p_f = grasp.get("p_f")
             if not _is_number(p_f) or not 0.0 <= p_f <= 1.0:
                 fail(f"{gwhere}.p_f must be a number in [0, 1] (got {_show(p_f)})")
+            p_s = grasp.get("p_s")
+            if (p_s is not None or metric == "ps") and (not _is_number(p_s)
+                                                        or not 0.0 <= p_s <= 1.0):
+                fail(f"{gwhere}.p_s must be a number in [0, 1]"
+                     f"{'' if metric == 'ps' else ' or null'} (got {_show(p_s)})")
             if "theta" in grasp and not _is_number(grasp["theta"]):
                 fail(f"{gwhere}.theta must be a finite number (got {_show(grasp['theta'])})")
             for name in _GRASP_VECTORS:
@@ -266,6 +276,7 @@ def read_grasps(source: str | os.PathLike | Mapping | Plan) -> GraspsFile:
         backoff=float(parameters["backoff"]),
         clearance=float(parameters["clearance"]),
         robustness=robustness,
+        metric=metric,
         poses=tuple(checked),
     )
 
@@ -333,7 +344,8 @@ def trial_seed(seed: int, pose_id: int, grasp_id: int, repeat: int = 0) -> int:
 class TrialTask:
     """One trial to run: small and picklable.
 
-    pose_id, grasp_id, repeat : int; p_f : float; seed : int (:func:`trial_seed`);
+    pose_id, grasp_id, repeat : int; p_f : float; p_s : float or None (the plan's P_S, None
+    when it has none); seed : int (:func:`trial_seed`);
     T_table_part : (4, 4) float, the planned stable pose; grasp : dict, the grasp as in
     grasps.json (``T_part_gripper``, ``width``, ``contacts``, ...)
     """
@@ -342,6 +354,7 @@ class TrialTask:
     grasp_id: int
     repeat: int
     p_f: float
+    p_s: float | None
     seed: int
     T_table_part: np.ndarray = field(repr=False)
     grasp: dict = field(repr=False)
@@ -353,18 +366,22 @@ class TrialTask:
 
 def select_tasks(grasps: GraspsFile, max_grasps: int | None = None,
                  seed: int = 0, repeats: int = 1) -> list[TrialTask]:
-    """Per pose, the ``max_grasps`` grasps of highest P_F (all if None), in pose and rank order,
-    each ``repeats`` times (repeat 0, 1, ..., each with its own seed)."""
+    """Per pose, the ``max_grasps`` grasps of highest metric (the plan's: P_F, or P_S for a
+    ``ps`` plan; all if None), in pose and rank order, each ``repeats`` times (repeat 0, 1,
+    ..., each with its own seed)."""
     if max_grasps is not None and (not _is_int(max_grasps) or max_grasps < 1):
         raise PpgpError(f"--max-grasps {max_grasps!r}: must be an integer >= 1")
     _check_seed(seed)
     check_int(repeats, "--repeats", "the trials per grasp", 1, MAX_REPEATS, hint="e.g. 5")
     tasks = []
+    metric = "p_s" if grasps.metric == "ps" else "p_f"
     for pose in grasps.poses:
-        ranked = sorted(pose["grasps"], key=lambda g: -g["p_f"])  # stable: ties keep file order
+        ranked = sorted(pose["grasps"], key=lambda g: -g[metric])  # stable: ties keep file order
         for grasp in ranked[:max_grasps]:
+            p_s = grasp.get("p_s")
             for repeat in range(repeats):
                 tasks.append(TrialTask(pose["pose_id"], grasp["id"], repeat, float(grasp["p_f"]),
+                                       None if p_s is None else float(p_s),
                                        trial_seed(seed, pose["pose_id"], grasp["id"], repeat),
                                        pose["T_table_part"], grasp))
     return tasks
@@ -517,6 +534,7 @@ def make_row(part, grasps: GraspsFile, task: TrialTask, collides: bool, result: 
         "grasp_id": task.grasp_id,
         "repeat": task.repeat,
         "p_f": task.p_f,
+        **({} if task.p_s is None else {"p_s": task.p_s}),
         "outcome": result["outcome"],
         "collides_true_part": bool(collides),
     }
@@ -570,7 +588,7 @@ def simulate(part, grasps: GraspsFile | Plan | Mapping | str | os.PathLike,
     part : planner.owner.part.Part, the true part (its sha256 must be the grasps file's)
     grasps : GraspsFile, or anything :func:`read_grasps` reads (a path, a Plan, a document)
     output : the trial log (resumed if it exists, see :mod:`sim.trial_log`)
-    max_grasps : int >= 1 or None, top grasps per pose by P_F (None: all)
+    max_grasps : int >= 1 or None, top grasps per pose by the plan's metric (None: all)
     shake : the optional shake tier of each trial
     workers : int >= 1, processes (1: in this process); rows do not depend on it
     seed : int >= 0, the run seed every trial seed derives from

@@ -19,11 +19,14 @@ Row keys (``ppgp.trial/1``)
 ``method``
     the masking method of the package the grasps were planned on (from grasps.json)
 ``pose_id``, ``grasp_id``
-    the stable pose and the grasp (its rank by P_F within the pose) in grasps.json
+    the stable pose and the grasp (its rank by the plan's metric within the pose) in
+    grasps.json
 ``repeat``
     which of the run's ``repeats`` trials of the grasp this is (0, 1, ...)
 ``p_f``
     the grasp's planned robustness
+``p_s``
+    the grasp's planned P_S, only when the plan has one (``parameters.metric`` ``ps``)
 ``outcome``
     one of :data:`OUTCOMES` (see :mod:`sim.trial`): ``success``; the failures by cause,
     ``approach_collision_part`` | ``approach_collision_table`` (the gripper hit the part or

@@ -3,6 +3,7 @@ parts by feature name, one-line errors."""
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -66,6 +67,21 @@ def test_the_calibration_keys_are_read_and_default_to_a_real_campaign(tmp_path):
         "plan", 0.25, 5, 2.0, 5, 10, None, False)
 
 
+def test_the_planner_keys_are_read_and_reach_the_plan_parameters(tmp_path):
+    from types import SimpleNamespace
+
+    from sim.evaluation.evaluate import RunOptions, _PartEvaluation
+
+    text = GOOD.replace("tau = 0.2\n", "tau = 0.2\nmetric = 'ps'\nclearance_margin = 0\n")
+    s = read_campaign(_write(tmp_path, text)).settings
+    assert (s.metric, s.clearance_margin) == ("ps", 0.0) and isinstance(s.clearance_margin, float)
+    assert (Settings().metric, Settings().clearance_margin) == ("pf", 0.0)
+    s = replace(s, clearance_margin=0.002)
+    params = _PartEvaluation.params(SimpleNamespace(settings=s, options=RunOptions(seed=3)))
+    assert (params.metric, params.clearance_margin, params.n, params.seed) == ("ps", 0.002,
+                                                                               300, 3)
+
+
 def test_overrides_replace_only_what_is_given(tmp_path):
     campaign = read_campaign(_write(tmp_path, GOOD)).with_overrides(n=7, sim_grasps=None)
     assert campaign.settings.n == 7 and campaign.settings.sim_grasps == 4
@@ -105,6 +121,9 @@ def test_the_one_part_form_names_the_part_after_its_file(tmp_path, monkeypatch):
     ("[defaults]\ncalibration_min_prob=0\n[[part]]\nname='a'\nfile='a'\nlabels=['l']\n", "calibration_min_prob = 0"),
     ("[defaults]\ncalibration_min_prob=1.5\n[[part]]\nname='a'\nfile='a'\nlabels=['l']\n", "calibration_min_prob = 1.5"),
     ("[defaults]\nsim_noise='yes'\n[[part]]\nname='a'\nfile='a'\nlabels=['l']\n", "sim_noise = 'yes'"),
+    ("[defaults]\nmetric='pq'\n[[part]]\nname='a'\nfile='a'\nlabels=['l']\n", "metric = 'pq'"),
+    ("[defaults]\nclearance_margin=-0.001\n[[part]]\nname='a'\nfile='a'\nlabels=['l']\n", "clearance_margin = -0.001"),
+    ("[defaults]\nclearance_margin=0.5\n[[part]]\nname='a'\nfile='a'\nlabels=['l']\n", "clearance_margin = 0.5"),
     ("name = [\n", "not valid TOML"),
     ("[[part]]\nname='a'\nfile='builtin:flange'\nfeatures=['bolt_circle']\n",
      "features must be a list of labels, each a list of feature names"),

@@ -94,6 +94,9 @@ METRICS = ("pf", "ps")
 under noise (the paper's), and P_S, force closure with a collision-free approach under the
 in-plane noise of the stable pose (:func:`planner.service.robustness.probability_success`)."""
 
+MAX_MARGIN = 0.01
+"""Largest clearance margin accepted (m)."""
+
 
 @dataclass(frozen=True)
 class PlanParams:
@@ -148,7 +151,7 @@ class PlanParams:
                    hint="e.g. 0.01")
         check_real(self.clearance_margin, "--clearance-margin",
                    "the distance the approach keeps from the part and the table in metres", 0.0,
-                   0.01, hint=f"e.g. {DEFAULT_MARGIN}")
+                   MAX_MARGIN, hint=f"e.g. {DEFAULT_MARGIN}")
         check_int(self.seed, "--seed", "the seed", low=0)
         if not isinstance(self.robustness, RobustnessParams):
             raise PpgpError(f"plan parameter robustness {self.robustness!r}: give "

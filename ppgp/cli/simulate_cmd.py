@@ -25,7 +25,8 @@ from sim.simulate import (
 @click.option("--grasps", "grasps_path", required=True, type=click.Path(dir_okay=False),
               metavar="GRASPS.json", help="The grasps 'ppgp plan' returned for this part.")
 @click.option("--max-grasps", type=click.IntRange(min=1), default=None,
-              help="Simulate the K grasps of highest P_F per stable pose  [default: all].")
+              help="Simulate the K grasps of highest P_F (P_S for a --metric ps plan) per "
+                   "stable pose  [default: all].")
 @click.option("--shake", is_flag=True, default=False,
               help="Add the shake tier to every trial after the hold.")
 @click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True,

@@ -51,7 +51,8 @@ from scipy.stats import rankdata
 from sim.stats import Z95, wilson_interval
 
 __all__ = ["BINS", "DRAWS", "LEVEL", "RESAMPLES", "bin_index", "brier", "calibration",
-           "calibration_report", "reliability_bins", "roc_auc", "stratified_selection"]
+           "calibration_report", "paired_auc_difference", "reliability_bins", "roc_auc",
+           "stratified_selection"]
 
 BINS = 10
 RESAMPLES = 1000
@@ -409,20 +410,22 @@ def _observed(cells: _Cells, w: np.ndarray, probability: bool) -> dict[str, np.n
                   w, cells.rate_levels.ranks(w), probability)
 
 
+def _resample(cells: _Cells, rng: np.random.Generator, b: int) -> np.ndarray:
+    """(b, C) grasp multiplicities of b cluster-bootstrap resamples (stratified by part). The
+    draws depend on the parts' grasp counts only, not on the score: two scores of the same
+    trials get the same resamples from generators in the same state."""
+    # grasps are numbered by part: each part's grasps are consecutive, from members[0]
+    drawn = np.concatenate([rng.integers(0, len(members), size=(b, len(members))) + members[0]
+                            for members in (np.flatnonzero(cells.grasp_part == p)
+                                            for p in range(len(cells.part_names)))], axis=1)
+    return np.bincount((drawn + cells.grasps * np.arange(b)[:, None]).ravel(),
+                       minlength=b * cells.grasps).reshape(b, cells.grasps).astype(np.float64)
+
+
 def _bootstrap(cells: _Cells, rng: np.random.Generator, resamples: int,
                probability: bool) -> dict[str, np.ndarray]:
     """Every statistic over ``resamples`` cluster-bootstrap resamples (stratified by part)."""
-    parts = [np.flatnonzero(cells.grasp_part == p) for p in range(len(cells.part_names))]
-    # grasps are numbered by part: each part's grasps are consecutive, from members[0]
-
-    def compute(b: int) -> dict[str, np.ndarray]:
-        drawn = np.concatenate([rng.integers(0, len(members), size=(b, len(members)))
-                                + members[0] for members in parts], axis=1)
-        w = np.bincount((drawn + cells.grasps * np.arange(b)[:, None]).ravel(),
-                        minlength=b * cells.grasps).reshape(b, cells.grasps).astype(np.float64)
-        return _observed(cells, w, probability)
-
-    return _blocks(resamples, compute)
+    return _blocks(resamples, lambda b: _observed(cells, _resample(cells, rng, b), probability))
 
 
 def _ceiling(cells: _Cells, rng: np.random.Generator, draws: int) -> dict[str, np.ndarray]:
@@ -535,6 +538,47 @@ def calibration_report(score, outcome, part, grasp, rng: np.random.Generator, *,
     if probability:
         report["reliability"] = reliability_bins(score, y, bins)
     return report
+
+
+def paired_auc_difference(score_a, score_b, outcome, part, grasp, rng: np.random.Generator,
+                          *, resamples: int = RESAMPLES, level: float = LEVEL) -> dict:
+    """The AUC of ``score_b`` minus that of ``score_a`` on the same trials, with a paired
+    interval: both AUCs are computed on every one of the same cluster-bootstrap resamples, and
+    the interval is the percentiles of their differences.
+
+    score_a, score_b : (n,) finite floats, two scores of each trial (e.g. P_F and P_S);
+    outcome, part, grasp : as :func:`calibration_report`; rng : a generator in the state given
+    to :func:`calibration_report` of either score, whose bootstrap (the first of the two
+    streams spawned from it) then draws exactly these resamples; resamples >= 1; level.
+
+    Returns ``{"trials", "auc", "auc_within_part": {"value", "lo", "hi"}, "per_part":
+    [{"part", "auc": {...}}]}``, None values where either AUC is undefined.
+    """
+    if isinstance(resamples, bool) or not isinstance(resamples, (int, np.integer)) \
+            or resamples < 1:
+        raise ValueError(f"resamples must be a positive integer, got {resamples!r}")
+    y = _labels(outcome, len(_finite(score_a)))
+    if len(_finite(score_b)) != len(y):
+        raise ValueError(f"{len(y)} trials of the first score but {len(_finite(score_b))} of "
+                         "the second")
+    if not len(y):
+        nothing = _statistic(np.nan, np.full(1, np.nan), None, level)
+        return {"trials": 0, "auc": nothing, "auc_within_part": dict(nothing), "per_part": []}
+    cells = [_Cells.of(s, y, part, grasp) for s in (score_a, score_b)]
+    keys = ("auc", "auc_within_part", "per_part")
+
+    def difference(w: np.ndarray) -> dict[str, np.ndarray]:
+        a, b = (_observed(c, w, False) for c in cells)
+        return {key: b[key] - a[key] for key in keys}
+
+    boot_rng = rng.spawn(2)[0]
+    point = difference(np.ones((1, cells[0].grasps)))
+    boot = _blocks(int(resamples), lambda b: difference(_resample(cells[0], boot_rng, b)))
+    return {"trials": len(y),
+            **{key: _statistic(point[key][0], boot[key], None, level) for key in keys[:2]},
+            "per_part": [{"part": name, "auc": _statistic(point["per_part"][0, p],
+                                                          boot["per_part"][:, p], None, level)}
+                         for p, name in enumerate(cells[0].part_names)]}
 
 
 # ----------------------------------------------------------------------------- selection

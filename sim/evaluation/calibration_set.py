@@ -30,7 +30,8 @@ NOT_MODELLED = ("approach_collision_part", "approach_collision_table")
 """Failure outcomes P_F does not model: it scores contacts, not the approach to them."""
 
 
-def _method_code(method: str) -> int:
+def method_code(method: str) -> int:
+    """A method's name as an integer, for seeding (CRC-32 of its UTF-8 bytes)."""
     return zlib.crc32(method.encode("utf-8"))
 
 
@@ -44,7 +45,7 @@ def select(grasps, pose_ids, per_bin: int, bins: int, seed: int, method: str):
         kept = set()
         if pose["grasps"]:
             rng = np.random.default_rng([seed, SELECTION_STREAM, pose["pose_id"],
-                                         _method_code(method)])
+                                         method_code(method)])
             kept = set(stratified_selection([g["id"] for g in pose["grasps"]],
                                             [g["p_f"] for g in pose["grasps"]], per_bin, rng,
                                             bins=bins))
@@ -104,17 +105,26 @@ def calibration_metrics(rows, methods, seed: int, bins: int) -> dict:
                         for k, m in enumerate(methods)}}
 
 
-RATE_FIELDS = ("grasp", "method", "part", "pose", "p_f", "trials", "successes", "rate", "lo",
-               "hi")
+RATE_FIELDS = ("grasp", "method", "part", "pose", "p_f", "p_s", "force_closure", "epsilon",
+               "trials", "successes", "rate", "lo", "hi")
 
 
 def grasp_rate_rows(rows) -> list[list]:
     """Per grasp of the calibration trials, grouped by part and method in the order they
     first occur, then in (pose, grasp) order: the values of :data:`RATE_FIELDS`
-    (:func:`sim.simulate.grasp_rates`: the rate and its Wilson 95 % interval)."""
+    (:func:`sim.simulate.grasp_rates`: the rate and its Wilson 95 % interval; the comparator
+    scores of :func:`sim.evaluation.comparators.grasp_scores` from the grasp's rows)."""
     groups: dict[tuple[str, str], list] = {}
     for r in rows:
         groups.setdefault((r["part"], r["method"]), []).append(r)
-    return [[g["grasp_id"], method, part, g["pose_id"], g["p_f"], g["trials"], g["successes"],
-             g["rate"], g["low"], g["high"]]
-            for (part, method), group in groups.items() for g in grasp_rates(group)]
+    out = []
+    for (part, method), group in groups.items():
+        first = {}
+        for r in group:
+            first.setdefault((r["pose_id"], r["grasp_id"]), r)
+        for g in grasp_rates(group):
+            scores = first[(g["pose_id"], g["grasp_id"])]
+            out.append([g["grasp_id"], method, part, g["pose_id"], g["p_f"], scores["p_s"],
+                        scores["force_closure"], scores["epsilon"], g["trials"],
+                        g["successes"], g["rate"], g["low"], g["high"]])
+    return out

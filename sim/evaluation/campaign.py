@@ -15,6 +15,8 @@ A campaign is a TOML file (``ppgp evaluate CAMPAIGN.toml``)::
     shake = false                     # the shake tier of every trial
     density = 1200.0                  # kg/m^3 of the true part body
     coacd_threshold = 0.02            # of the true part body (sim.body.DEFAULT_THRESHOLD)
+    metric = "pf"                     # the robustness that thresholds and ranks: "pf" | "ps"
+    clearance_margin = 0.0            # metres the finger sweeps keep from the part and table
     # the calibration set: a P_F-stratified sample per method and part, simulated under noise
     noise = "plan"                    # "plan": the plan's noise model; "none": nominal grasps
     noise_scale = 0.25                # times the plan's sigmas (noise "plan" only)
@@ -76,6 +78,8 @@ from planner.errors import PpgpError
 from planner.owner.labels import Labels, check_nested, make_labels, read_labels
 from planner.owner.masking import METHODS
 from planner.owner.part import BUILTIN_PREFIX, Part
+from planner.service.collision import DEFAULT_MARGIN
+from planner.service.plan import MAX_MARGIN, METRICS
 from planner.validate import check_bool, check_int, check_real
 from sim.body import DEFAULT_DENSITY, DEFAULT_THRESHOLD
 from sim.perturbation import NOISE_MODES
@@ -141,6 +145,9 @@ class Settings:
     shake: bool = False
     density: float = DEFAULT_DENSITY
     coacd_threshold: float = DEFAULT_THRESHOLD
+    # the planner's metric and clearance margin (planner.service.plan.PlanParams)
+    metric: str = "pf"
+    clearance_margin: float = DEFAULT_MARGIN
     # the calibration set's trials (module docstring) and their sample
     noise: str = "plan"
     noise_scale: float = 0.25
@@ -171,6 +178,12 @@ class Settings:
                    low_open=True)
         check_real(self.coacd_threshold, "campaign [defaults] coacd_threshold =",
                    "the coacd threshold", 0.0, 1.0, low_open=True, hint="e.g. 0.02")
+        if self.metric not in METRICS:
+            bad("metric", 'give "pf" (force closure under noise) or "ps" (force closure and a '
+                          "collision-free approach)")
+        check_real(self.clearance_margin, "campaign [defaults] clearance_margin =",
+                   "the distance the approach keeps from the part and the table in metres",
+                   0.0, MAX_MARGIN, hint=f"e.g. {DEFAULT_MARGIN}")
         if self.noise not in NOISE_MODES:
             bad("noise", 'give "plan" (the noise model the plan records) or "none" (the '
                          "nominal grasp)")
@@ -286,7 +299,7 @@ def _settings(raw: Any) -> Settings:
             raise PpgpError("campaign [defaults] methods must be a list, e.g. "
                             '["delete", "bbox", "hull"]')
         values["methods"] = tuple(values["methods"])
-    for key in ("density", "coacd_threshold", "noise_scale", "tug_k", "calibration_min_prob"):
+    for key in ("density", "coacd_threshold", "clearance_margin", "noise_scale", "tug_k", "calibration_min_prob"):
         if isinstance(values.get(key), int) and not isinstance(values[key], bool):
             values[key] = float(values[key])
     return Settings(**values)

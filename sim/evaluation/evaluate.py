@@ -26,8 +26,10 @@ Per part (:func:`evaluate_part`), on the owner's side with the TRUE part at hand
    (:mod:`sim.evaluation.calibration_set`), simulated ``repeats`` times each under the
    campaign's ``noise``, ``noise_scale`` and ``tug_k`` into
    ``<method>.calibration.trials.jsonl`` (resumed); metrics.json ``calibration`` holds the
-   statistics of P_F over these trials, per method and pooled, and ``calibration_grasps.csv``
-   the per-grasp rates.
+   statistics of P_F over these trials, per method and pooled, ``calibration.comparators``
+   those of nominal force closure, the Ferrari-Canny epsilon, P_F and P_S side by side on the
+   same trials (:mod:`sim.evaluation.comparators`), and ``calibration_grasps.csv`` the
+   per-grasp rates and scores.
 
 Files under ``report/work/<part>/``: ``<method>.ppgp`` (the upload package),
 ``<method>.grasps.json`` (the plan; reused when it holds a plan of the same package, gripper
@@ -67,6 +69,7 @@ from planner.service.plan import PlanParams, plan_grasps
 from sim.evaluation.calibration_set import RATE_FIELDS, calibration_metrics, grasp_rate_rows, select
 from sim.evaluation.calibration_figure import reliability_report_png
 from sim.evaluation.campaign import Campaign, PartEntry, Settings
+from sim.evaluation.comparators import comparator_metrics, grasp_scores
 from sim.evaluation.executable import (
     GraspArrays,
     at_tau,
@@ -191,7 +194,8 @@ class _PartEvaluation:
 
     def params(self, **changes) -> PlanParams:
         s = self.settings
-        base = PlanParams(n=s.n, tau=s.tau, min_prob=s.min_prob, seed=self.options.seed)
+        base = PlanParams(n=s.n, tau=s.tau, min_prob=s.min_prob, seed=self.options.seed,
+                          metric=s.metric, clearance_margin=s.clearance_margin)
         return dataclasses.replace(base, **changes)
 
     def package(self, method: str, labels: Labels | None) -> UploadPackage:
@@ -321,8 +325,9 @@ class _PartEvaluation:
 
     def calibration_set(self, method: str) -> list[dict]:
         """The calibration set's trial rows of ``method`` (module docstring, step 5), each with
-        ``method``, in pose, grasp, repeat order; simulated into
-        ``<method>.calibration.trials.jsonl`` (resumed)."""
+        ``method`` and the comparator scores ``force_closure``, ``epsilon`` and ``p_s``
+        (:func:`sim.evaluation.comparators.grasp_scores`), in pose, grasp, repeat order;
+        simulated into ``<method>.calibration.trials.jsonl`` (resumed)."""
         s = self.settings
         labels = None if method == UNMASKED else self.labels[0]
         doc, path, seconds = _plan(self.folder, f"{TAU0}.{method}", self.package(method, labels),
@@ -331,6 +336,8 @@ class _PartEvaluation:
         timing["calibration_plan"] = seconds
         chosen = select(read_grasps(path), self.calibration_poses(doc), s.calibration_per_bin,
                         s.calibration_bins, self.options.seed, method)
+        scores = grasp_scores(self.package(method, labels), self.gripper, doc, chosen,
+                              self.options.seed, method)
         start = time.perf_counter()
         run = simulate(self.part, chosen, self.folder / f"{method}.calibration.trials.jsonl",
                        **self._execution(True))
@@ -338,7 +345,8 @@ class _PartEvaluation:
         wanted = {(p["pose_id"], g["id"]) for p in chosen.poses for g in p["grasps"]}
         rows = [r for r in run.rows if (r["pose_id"], r["grasp_id"]) in wanted]
         rows.sort(key=lambda r: (r["pose_id"], r["grasp_id"], r["repeat"]))
-        return [{**r, "part": self.entry.name, "method": method} for r in rows]
+        return [{**r, "part": self.entry.name, "method": method,
+                 **scores[(r["pose_id"], r["grasp_id"])]} for r in rows]
 
     # ----------------------------------------------------------------- Figure 6
 
@@ -434,7 +442,8 @@ def evaluate_part(entry: PartEntry, loaded: tuple[Part, list[Labels]], settings:
 def _campaign_record(campaign: Campaign, seed: int) -> dict:
     s = campaign.settings
     return {"name": campaign.name, "seed": seed, "n": s.n, "sim_grasps": s.sim_grasps,
-            "tau": s.tau, "min_prob": s.min_prob, "methods": list(s.methods),
+            "tau": s.tau, "min_prob": s.min_prob, "metric": s.metric,
+            "clearance_margin": s.clearance_margin, "methods": list(s.methods),
             "gripper": s.gripper, "executable_sample": s.executable_sample,
             "shake": s.shake, "density": s.density, "coacd_threshold": s.coacd_threshold,
             "parts": len(campaign.parts)}
@@ -511,8 +520,10 @@ def evaluate(campaign: Campaign, folder: str | Path, options: RunOptions) -> dic
         "figure6": {"privacy_coverage": privacy, "robustness_coverage": robustness},
         "calibration": {"set": _calibration_record(settings), "top_k": calibration(p_f, success),
                         **({"pooled": None, "methods": {}} if not calibration_rows else
-                           calibration_metrics(calibration_rows, methods, options.seed,
-                                               settings.calibration_bins))},
+                           {**calibration_metrics(calibration_rows, methods, options.seed,
+                                                  settings.calibration_bins),
+                            "comparators": comparator_metrics(calibration_rows, methods,
+                                                              options.seed)})},
         "executable_sample_check": _sample_check(per_part, methods, settings),
         "figures": figures,
     }

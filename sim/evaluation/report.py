@@ -9,6 +9,9 @@
 - ``calibration.csv``: the reliability bins (of the calibration set, else of the Table I
   trials), with their Wilson intervals (``calibration_grasps.csv``, the set's per-grasp rates,
   is written by the evaluation, and linked when present)
+- ``comparators.csv``: per method group and score (nominal force closure, epsilon, P_F,
+  P_S, and the paired gain P_S - P_F), the AUCs with intervals and ceilings, and per part,
+  when metrics.json has ``calibration.comparators``
 - ``timings.csv``: seconds per part, method and stage, only when timings are given
 - ``summary.md`` and ``index.html``: the same content (Table I ours beside the paper's, the
   findings, the per-part table, the calibration, the figures) as Markdown and as one HTML page
@@ -317,6 +320,69 @@ def _calibration_section(metrics: dict) -> list[_Block]:
     return blocks
 
 
+SCORE_NAMES = {"force_closure": "nominal force closure", "epsilon": "Ferrari-Canny epsilon",
+               "p_f": "P_F", "p_s": "P_S"}
+"""How the report names the comparator scores (metrics.json ``calibration.comparators``)."""
+
+
+def _comparators_csv(comparators: dict) -> str:
+    """One row per group (``all`` methods, then each method) and score, and one per group for
+    the paired gain ``p_s - p_f``: each AUC statistic's value, lo, hi and ceiling mean (empty
+    for scores that are not probabilities), then the AUC of each part."""
+    groups = [("all", comparators["pooled"]), *comparators["methods"].items()]
+    parts = [p["part"] for p in comparators["pooled"]["scores"]["p_f"]["per_part"]]
+    header = ["methods", "score", "trials"]
+    for key in ("auc", "auc_within_part", "spearman"):
+        header += [key, f"{key}_lo", f"{key}_hi", f"{key}_ceiling"]
+    header += [f"auc_{part}" for part in parts]
+
+    def row(name, score, trials, stats, per_part):
+        out = [name, score, trials]
+        for key in ("auc", "auc_within_part", "spearman"):
+            s = stats.get(key) or {}
+            out += [s.get("value"), s.get("lo"), s.get("hi"), (s.get("ceiling") or {}).get("mean")]
+        auc = {p["part"]: p["auc"]["value"] for p in per_part}
+        return out + [auc.get(part) for part in parts]
+
+    rows = []
+    for name, g in groups:
+        rows += [row(name, score, g["trials"], r, r["per_part"])
+                 for score, r in g["scores"].items()]
+        rows.append(row(name, "p_s - p_f", g["trials"], g["ps_minus_pf"],
+                        g["ps_minus_pf"]["per_part"]))
+    return _csv_text(header, rows)
+
+
+def _comparators_section(comparators: dict) -> list[_Block]:
+    pooled = comparators["pooled"]
+    groups = [("all methods", pooled)] + [(method_name(m), g)
+                                          for m, g in comparators["methods"].items()]
+    table = _Table(
+        ["methods", "score", "AUC", "AUC within part", "Spearman"],
+        [[name if k == 0 else "", SCORE_NAMES[score], _with_ceiling(r["auc"]),
+          _with_ceiling(r["auc_within_part"]), _with_ceiling(r["spearman"])]
+         for name, g in groups for k, (score, r) in enumerate(g["scores"].items())])
+    gains = _Table(["methods", "P_S - P_F, AUC", "P_S - P_F, AUC within part"],
+                   [[name, _with_ceiling(g["ps_minus_pf"]["auc"]),
+                     _with_ceiling(g["ps_minus_pf"]["auc_within_part"])] for name, g in groups])
+    parts = [p["part"] for p in pooled["scores"]["p_f"]["per_part"]]
+    per_part = _Table(["score", *parts],
+                      [[SCORE_NAMES[score], *(_with_ceiling(p["auc"]) for p in r["per_part"])]
+                       for score, r in pooled["scores"].items()]
+                      + [["P_S - P_F", *(_with_ceiling(p["auc"])
+                                         for p in pooled["ps_minus_pf"]["per_part"])]])
+    return ["Each score of the calibration set's grasps against the same trials: nominal force "
+            "closure (1 or 0 at the planned contacts, the plan's mu), the Ferrari-Canny epsilon "
+            "(soft fingers, friction cones of 8 edges, torque over the package's largest "
+            "radius from the centre of mass), the plan's P_F and P_S (the plan's own, or "
+            "computed on the package under the plan's noise for a P_F plan). Intervals 95 % "
+            "from the same cluster-bootstrap resamples for every score; a ceiling (P_F and "
+            "P_S only) is what a perfect predictor would reach on the same set.", table,
+            "The paired gain of P_S over P_F (the AUC difference on each of the same "
+            "resamples):", gains,
+            "AUC within each part (all methods):", per_part]
+
+
 def _figure_files(metrics: dict) -> list[tuple[str, str]]:
     """(file, caption) of every figure metrics lists, in report order."""
     figures = metrics.get("figures", {})
@@ -351,8 +417,11 @@ def _document(folder: Path, metrics: dict, csv_files: list[str]) -> list[tuple[s
     if findings:
         sections.append(("The paper's findings on this run", findings))
     sections += [("Per part", _per_part_section(metrics)),
-                 ("Calibration", _calibration_section(metrics)),
-                 ("Figures", figures or ["No figure was rendered."]),
+                 ("Calibration", _calibration_section(metrics))]
+    comparators = metrics["calibration"].get("comparators")
+    if comparators:
+        sections.append(("Comparators", _comparators_section(comparators)))
+    sections += [("Figures", figures or ["No figure was rendered."]),
                  ("Files", [_Links(files)])]
     return sections
 
@@ -437,6 +506,11 @@ def write_report(folder: str | os.PathLike, metrics: dict, timings: dict | None 
     tables = {"table1.csv": _table1_csv(metrics), "per_part.csv": _per_part_csv(metrics),
               "coverage_poses.csv": _coverage_poses_csv(metrics),
               "calibration.csv": _calibration_csv(metrics)}
+    comparators = metrics["calibration"].get("comparators")
+    if comparators:
+        tables["comparators.csv"] = _comparators_csv(comparators)
+    else:
+        (folder / "comparators.csv").unlink(missing_ok=True)  # of an earlier run
     if timings is not None:
         tables["timings.csv"] = _timings_csv(timings)
     for name, text in tables.items():

@@ -1,0 +1,130 @@
+"""Deterministic comparators of P_F and P_S, scored against the same calibration trials.
+
+Per calibration grasp (the stratified set of :mod:`sim.evaluation.calibration_set`), from the
+method's tau = 0 plan and its upload package (what the planner saw, never the true part),
+:func:`grasp_scores` gives the four scores of :data:`SCORES`:
+
+- ``force_closure``: 1.0 when the planned contacts and normals (grasps.json ``contacts``,
+  ``normals``) are in two-contact soft-finger force closure at the plan's mean friction
+  (:func:`planner.service.robustness.force_closure`), else 0.0: the nominal test, no noise;
+- ``epsilon``: the Ferrari-Canny quality of the same contacts (:func:`planner.service.quality.
+  ferrari_canny`: soft fingers, cones of 8 edges, the torque divided by the package's largest
+  distance from the centre of mass to a vertex);
+- ``p_f``: the plan's P_F (the trial rows' ``p_f``);
+- ``p_s``: the plan's P_S when it has one (metric ``ps``), else P_S computed here for the
+  chosen grasps on the same package under the plan's noise model, samples, gripper and
+  clearance margin (:func:`planner.service.robustness.probability_success`, with a generator
+  seeded by (run seed, :data:`SCORE_STREAM`, pose, method): the same inputs give the same
+  numbers).
+
+:func:`comparator_metrics` scores each against the trials (metrics.json
+``calibration.comparators``): per score the AUC pooled, within part and per part, with the
+cluster-bootstrap intervals of :func:`sim.evaluation.calibration.calibration_report` (the
+ceiling only for the probabilities P_F and P_S, Spearman for all), and the paired AUC gain of
+P_S over P_F. Every score of a group is reported from a generator in the same state (the one
+the P_F report of :func:`sim.evaluation.calibration_set.calibration_metrics` uses), so all of
+them, and the paired gain, are computed on the same resamples.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from grippers import ParallelJawGripper
+from planner.package import UploadPackage
+from planner.service.collision import CollisionChecker
+from planner.service.quality import characteristic_length, ferrari_canny
+from planner.service.rays import RayScene
+from planner.service.robustness import RobustnessParams, force_closure, probability_success
+from sim.evaluation.calibration import calibration_report, paired_auc_difference
+from sim.evaluation.calibration_set import REPORT_STREAM, method_code
+
+SCORES = ("force_closure", "epsilon", "p_f", "p_s")
+"""The scores compared, in report order."""
+PROBABILITIES = ("p_f", "p_s")
+"""The scores that are probabilities of success: only they get Brier scores and ceilings."""
+SCORE_STREAM = 13
+"""Mixed into the seed of the P_S computed for a calibration set of a P_F plan."""
+KEPT = ("auc", "auc_within_part", "spearman")
+"""The statistics of each score's report kept in metrics.json (with ``per_part``)."""
+
+
+def grasp_scores(package: UploadPackage, gripper: ParallelJawGripper, plan: dict, grasps,
+                 seed: int, method: str) -> dict[tuple[int, int], dict]:
+    """``{(pose_id, grasp_id): {"force_closure", "epsilon", "p_s"}}`` of every grasp of
+    ``grasps`` (a :class:`sim.simulate.GraspsFile`, the calibration subset of ``plan``, the
+    grasps document planned on ``package`` with ``gripper``); module docstring. Floats;
+    P_F is the grasps' own."""
+    parameters = plan["parameters"]
+    noise = {k: v for k, v in parameters["robustness"].items() if k != "object_noise"}
+    robustness = RobustnessParams(**noise)
+    length = characteristic_length(package.vertices)
+    computed = parameters.get("metric", "pf") != "ps"
+    if computed:
+        scene = RayScene(package.vertices, package.faces)
+        checker = CollisionChecker(package.vertices, package.faces, gripper,
+                                   backoff=parameters["backoff"],
+                                   clearance=parameters["clearance"],
+                                   margin=parameters["clearance_margin"])
+    scores = {}
+    for pose in grasps.poses:
+        chosen = pose["grasps"]
+        if not chosen:
+            continue
+
+        def stack(key):
+            return np.array([g[key] for g in chosen], dtype=np.float64)
+
+        contacts, normals = stack("contacts"), stack("normals")
+        closure = force_closure(contacts[:, 0], contacts[:, 1], normals[:, 0], normals[:, 1],
+                                robustness.mu)
+        epsilon = ferrari_canny(contacts, normals, robustness.mu, length)
+        if computed:
+            rng = np.random.default_rng([seed, SCORE_STREAM, pose["pose_id"], method_code(method)])
+            _, p_s = probability_success(scene, package.roles, checker, stack("center"),
+                                         stack("axis"), stack("width"), pose["T_table_part"],
+                                         robustness, rng)
+        else:
+            p_s = stack("p_s")
+        for k, g in enumerate(chosen):
+            scores[(pose["pose_id"], g["id"])] = {"force_closure": float(closure[k]),
+                                                  "epsilon": float(epsilon[k]),
+                                                  "p_s": float(p_s[k])}
+    return scores
+
+
+def _score_report(report: dict) -> dict:
+    return {**{key: report[key] for key in KEPT},
+            "per_part": [{"part": p["part"], "auc": p["auc"]} for p in report["per_part"]]}
+
+
+def _group(rows, seed: int, stream: int) -> dict:
+    counted = [r for r in rows if r["outcome"] != "sim_error"]
+    outcome = np.array([r["outcome"] == "success" for r in counted], dtype=bool)
+    part = np.array([r["part"] for r in counted], dtype=object)
+    grasp = np.array([f"{r['method']}/{r['pose_id']}/{r['grasp_id']}" for r in counted],
+                     dtype=object)
+    values = {name: np.array([float(r[name]) for r in counted]) for name in SCORES}
+
+    def rng():  # the same state for every score: the same resamples
+        return np.random.default_rng([seed, REPORT_STREAM, stream])
+
+    scores = {name: _score_report(calibration_report(values[name], outcome, part, grasp, rng(),
+                                                     probability=name in PROBABILITIES))
+              for name in SCORES}
+    return {"trials": len(counted), "successes": int(outcome.sum()), "scores": scores,
+            "ps_minus_pf": paired_auc_difference(values["p_f"], values["p_s"], outcome, part,
+                                                 grasp, rng())}
+
+
+def comparator_metrics(rows, methods, seed: int) -> dict:
+    """metrics.json ``calibration.comparators``: ``{"scores": SCORES, "pooled": group,
+    "methods": {method: group}}`` over the calibration trials ``rows`` (each with the keys of
+    :func:`sim.evaluation.calibration_set.calibration_metrics` and the four :data:`SCORES`;
+    ``sim_error`` trials left out). A group is ``{"trials", "successes", "scores": {name:
+    {"auc", "auc_within_part", "spearman": {"value", "lo", "hi"[, "ceiling"]}, "per_part":
+    [{"part", "auc"}]}}, "ps_minus_pf": paired_auc_difference(p_f, p_s)}``; the ceiling (a
+    perfect predictor's value on the same set) only for ``p_f`` and ``p_s``."""
+    return {"scores": list(SCORES), "pooled": _group(rows, seed, 0),
+            "methods": {m: _group([r for r in rows if r["method"] == m], seed, k + 1)
+                        for k, m in enumerate(methods)}}
