@@ -138,6 +138,16 @@ def test_the_calibration_set_covers_every_p_f_bin_under_noise(campaign):
         rates = list(csv.DictReader(handle))
     assert len(rates) == pooled["grasps"]
     assert sum(int(r["trials"]) for r in rates) == pooled["trials"] - pooled["sim_errors"]
+    # the comparators: the same trials, P_F's statistics those above (the same resamples)
+    comparators = m["calibration"]["comparators"]["pooled"]
+    assert comparators["trials"] == pooled["trials"] - pooled["sim_errors"]
+    for key in ("auc", "auc_within_part", "spearman"):
+        assert comparators["scores"]["p_f"][key] == pooled[key]
+    for name, score in comparators["scores"].items():
+        assert ("ceiling" in score["auc"]) == (name in ("p_f", "p_s"))
+    assert all(0 <= float(r["p_s"]) <= 1 and r["force_closure"] in ("0.0", "1.0")
+               and float(r["epsilon"]) >= 0 for r in rates)
+    assert "## Comparators" in text and (campaign["report"] / "comparators.csv").is_file()
 
 
 def test_figure6_series_follow_the_nested_labels_and_tau(campaign):
