@@ -54,7 +54,7 @@ import time
 from collections import Counter
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator, Mapping
 
@@ -73,7 +73,7 @@ from planner.validate import (
     pool_size,
 )
 from sim.body import DEFAULT_DENSITY, DEFAULT_MU, DEFAULT_THRESHOLD, DEFAULT_TUG_K
-from sim.perturbation import noise_settings
+from sim.perturbation import NOISE_SIGMAS, noise_settings
 from sim.stats import wilson_interval
 from sim.threads import THREAD_VARIABLES, single_threaded_children
 from sim.trial_log import FORMAT, OUTCOMES, TrialLog
@@ -564,7 +564,9 @@ def simulate(part, grasps: GraspsFile | Plan | Mapping | str | os.PathLike,
              say: Callable[[str], None] | None = None,
              coacd_threshold: float = DEFAULT_THRESHOLD, noise: str = "none",
              noise_scale: float | None = None, sigmas: Mapping | None = None,
-             repeats: int = 1, tug_k: float = DEFAULT_TUG_K) -> SimulationRun:
+             repeats: int = 1, tug_k: float = DEFAULT_TUG_K, mu: float | None = None,
+             grip_force: float | None = None,
+             settings_changes: Mapping | None = None) -> SimulationRun:
     """Simulate the grasps of ``grasps`` on the TRUE ``part``, appending rows to ``output``.
 
     part : planner.owner.part.Part, the true part (its sha256 must be the grasps file's)
@@ -589,10 +591,20 @@ def simulate(part, grasps: GraspsFile | Plan | Mapping | str | os.PathLike,
         :data:`sim.perturbation.NOISE_SIGMAS`, values in m, rad, or 1 for ``mu_sigma``)
     repeats : int >= 1, trials per grasp, each with its own seed and perturbation
     tug_k : float >= 0, the tug force in part weights after the hold (0: no tugs)
+    mu : float > 0 or None, the part's mean friction coefficient, replacing the noise mode's
+        (the plan's ``mu`` with ``"plan"``, :data:`sim.body.DEFAULT_MU` with ``"none"``)
+    grip_force : float > 0 or None, N: the ``max_grip_force`` of the gripper that executes
+        the grasps (None: the plan's gripper as it is)
+    settings_changes : optional :class:`sim.trial.TrialSettings` fields replacing the harness
+        defaults (e.g. ``time_step``, ``solver_iterations``); not those set by the options
+        above (``shake``, ``tug_k``, ``mu``, the noise sigmas) nor by the plan
+        (``approach_distance``, ``clearance``)
 
     The run's identity (a resumed log must share it) is the part, the grasps file, ``seed``,
     ``shake``, ``density``, ``coacd_threshold``, the resolved noise (``noise`` in every row:
-    the five sigmas and the mean friction), ``repeats`` and ``tug_k``.
+    the five sigmas and the mean friction), ``repeats`` and ``tug_k``, and when given
+    ``grip_force`` and ``settings_changes`` (rows then record them as ``grip_force`` and
+    ``settings``; rows of a run without them have neither key).
 
     With ``workers > 1`` the pool uses the spawn start method, which imports the caller's
     main module again in each worker: a script calling this must do so under
@@ -613,11 +625,27 @@ def simulate(part, grasps: GraspsFile | Plan | Mapping | str | os.PathLike,
                hint="0 for no tugs, e.g. 2")
     noise_fields = noise_settings(noise, grasps.robustness, DEFAULT_MU, noise_scale,
                                   dict(sigmas or {}))
+    if mu is not None:
+        noise_fields["mu"] = check_real(mu, "--mu", "the mean friction coefficient", 0.0,
+                                        low_open=True, hint="e.g. 0.5")
+    changes = _settings_changes(settings_changes)
+    gripper_dict = grasps.gripper_dict
+    if grip_force is not None:
+        gripper_dict = {**gripper_dict, "max_grip_force": check_real(
+            grip_force, "--grip-force", "the grip force per finger in N", 0.0, low_open=True)}
+        try:  # within the gripper model's limits
+            ParallelJawGripper.from_dict(gripper_dict)
+        except GripperError as err:
+            raise PpgpError(f"--grip-force {grip_force!r}: {err}") from None
     check_part(grasps, part)
     tasks = select_tasks(grasps, max_grasps, seed, repeats)
     run = {"run_seed": seed, "shake": bool(shake), "density": float(density),
            "coacd_threshold": float(coacd_threshold), "noise": noise_fields,
            "repeats": int(repeats), "tug_k": float(tug_k)}
+    if grip_force is not None:
+        run["grip_force"] = float(gripper_dict["max_grip_force"])
+    if changes:
+        run["settings"] = changes
     identity = {"part_sha256": part.sha256, "grasps_sha256": grasps.sha256, **run}
     with TrialLog(output, identity, say=say) as log:
         todo = [t for t in tasks if t.key not in log.keys]
@@ -634,11 +662,11 @@ def simulate(part, grasps: GraspsFile | Plan | Mapping | str | os.PathLike,
                                              threshold=float(coacd_threshold))
             settings = physics.settings(shake=bool(shake), approach_distance=grasps.backoff,
                                         clearance=grasps.clearance, tug_k=float(tug_k),
-                                        **noise_fields)
+                                        **noise_fields, **changes)
             settled = {pose_id: _settle_or_none(physics, body, T_table_part, settings)
                        for pose_id, T_table_part in
                        {t.pose_id: t.T_table_part for t in todo}.items()}
-            args = (physics.run_trial, body, grasps.gripper_dict, settings)
+            args = (physics.run_trial, body, gripper_dict, settings)
             workers = pool_size(workers, len(todo))
             if workers == 1:
                 results = _run_in_process(
@@ -651,6 +679,31 @@ def simulate(part, grasps: GraspsFile | Plan | Mapping | str | os.PathLike,
                     progress(1, len(todo))
         return SimulationRun(Path(output), list(log.rows), len(tasks), resumed, len(todo),
                              log.dropped_bytes)
+
+
+SET_BY_OPTIONS = ("shake", "tug_k", "mu", "approach_distance", "clearance",
+                  *NOISE_SIGMAS)
+"""TrialSettings fields :func:`simulate` sets from its options and the plan, which
+``settings_changes`` may not name."""
+
+
+def _settings_changes(changes: Mapping | None) -> dict:
+    """``settings_changes`` checked (field names of TrialSettings, not :data:`SET_BY_OPTIONS`,
+    numbers; the values themselves are checked by TrialSettings), in name order."""
+    from sim.trial import TrialSettings  # imported on use: the module loads PyBullet
+
+    known = {f.name for f in fields(TrialSettings)} - set(SET_BY_OPTIONS)
+    checked = {}
+    for name in sorted(changes or {}):
+        value = changes[name]
+        if name not in known:
+            raise PpgpError(f"trial setting {name!r} cannot be changed here: give one of "
+                            f"{', '.join(sorted(known))}")
+        if not (_is_int(value) or _is_number(value)):
+            raise PpgpError(f"trial setting {name} = {_show(value)}: give a number")
+        checked[name] = value
+    TrialSettings(**checked)  # each value in its range (one line naming it)
+    return checked
 
 
 # ----------------------------------------------------------------------------- summary

@@ -51,6 +51,10 @@ Row keys (``ppgp.trial/1``)
     noise it resolved (``noise``: ``gripper_translation_sigma``, ``gripper_rotation_sigma``,
     ``object_translation_sigma``, ``object_rotation_sigma``, ``mu_sigma`` and the mean ``mu``),
     ``--repeats`` and ``--tug-k`` (the options that change outcomes)
+``grip_force``, ``settings``
+    only in a run that changed them (``ppgp evaluate --sensitivity``, ``--convergence``):
+    the gripper's ``max_grip_force`` in N, and the :class:`sim.trial.TrialSettings` fields
+    changed from the harness defaults (e.g. ``time_step``, ``solver_iterations``)
 
 Resume rule
 -----------
@@ -92,6 +96,8 @@ IDENTITY_LABELS = {
     "noise": "execution noise (--noise, --noise-scale and the sigma options)",
     "repeats": "--repeats",
     "tug_k": "--tug-k",
+    "grip_force": "grip force (a sensitivity grid point)",
+    "settings": "trial settings (a convergence variant)",
 }
 """The identity keys a resumed log must share with the run, and how to name them to the user."""
 

@@ -31,6 +31,14 @@ from sim.simulate import WorkerCrashed
                    "calibration set)  [default: the campaign's, else 5].")
 @click.option("--repeats", type=click.IntRange(min=1), default=None,
               help="Trials per grasp of the calibration set  [default: the campaign's, else 5].")
+@click.option("--sensitivity", is_flag=True,
+              help="Also rerun the calibration set at each point of the campaign's "
+                   "[sensitivity] grid (grip force, friction, execution noise; one at a time) "
+                   "and report how lift rates and P_F's AUC move.")
+@click.option("--convergence", is_flag=True,
+              help="Also rerun the calibration set with 1 ms steps, 150 solver iterations and "
+                   "half the coacd threshold (or the campaign's [convergence] variants), one at "
+                   "a time, same seeds, and count the outcomes that flip.")
 @click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True,
               help="Processes for planning and simulation (results do not depend on it).")
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
@@ -38,7 +46,7 @@ from sim.simulate import WorkerCrashed
 @click.option("-o", "--output", type=click.Path(file_okay=False), required=True,
               help="Report folder (resumed if it holds an earlier run of the same campaign).")
 def evaluate_command(campaign_file, part, units, labels, n, sim_grasps, calibration_per_bin,
-                     repeats, workers, seed, cache_dir, output):
+                     repeats, sensitivity, convergence, workers, seed, cache_dir, output):
     """Evaluate masking on parts: plan on each masked package, measure coverage against the
     true part's executable grasps, collisions with the true mesh and lift success in
     simulation, and write Table I, Figures 6-7, calibration and a report to OUTPUT.
@@ -58,13 +66,22 @@ def evaluate_command(campaign_file, part, units, labels, n, sim_grasps, calibrat
         options = RunOptions(seed=seed, workers=workers, cache_dir=cache_dir, say=say,
                              progress=progress)
         try:
-            metrics = evaluate(campaign, output, options)
+            metrics = evaluate(campaign, output, options, sensitivity=sensitivity,
+                               convergence=convergence)
         except WorkerCrashed as err:
             raise click.ClickException(f"{err}; rerun the same command to resume") from None
     for method, row in metrics["table1"].items():
         say(f"{method:8s} mean alpha {_show(row['mean_coverage'])}, "
             f"% collision true {_show(row['pct_collision_true'], 1)}, "
             f"lift {_show(row['lift_success'])}, similarity {_show(row['similarity'])}")
+    for point in (metrics["sensitivity"] or {}).get("points", []):
+        say(f"sensitivity {point['variable']} = {point['value']:g}: lift "
+            f"{_show(point['lift_rate']['value'])}, P_F AUC {_show(point['auc']['value'])}")
+    for variant in (metrics["convergence"] or {}).get("variants", []):
+        flips = variant["flips"]
+        say(f"convergence {variant['variant']} = {variant['value']:g}: "
+            f"{flips['success']['count']} of {flips['compared']} successes flip, "
+            f"{flips['outcome']['count']} outcomes")
     say(f"report: {output}/index.html")
 
 

@@ -26,6 +26,16 @@ A campaign is a TOML file (``ppgp evaluate CAMPAIGN.toml``)::
     sim_noise = false                 # true: the Table I top-K runs under the same noise,
                                       # repeats and tug_k (default: nominal, lift and hold)
 
+    [sensitivity]                     # optional: the grid of --sensitivity (default below)
+    grip_force = [0.05, 0.25]         # times the gripper's max_grip_force
+    mu = [0.3, 0.8]                   # the part's mean friction coefficient
+    noise_scale = [0.5, 1.0]          # times the plan's sigmas (noise "plan" only)
+
+    [convergence]                     # optional: the variants of --convergence (default below)
+    time_step = 0.001                 # s (the harness: 1/240)
+    solver_iterations = 150           # (the harness: 50)
+    coacd_threshold = 0.01            # (default: half the campaign's)
+
     [[part]]
     name = "gello_franka_l6"          # unique; names the part's folder in the report
     file = "../../shared/parts/gello_franka_l6.stl"   # or "builtin:NAME"
@@ -56,6 +66,13 @@ them the lift rates are informative (0.33 and 0.64; docs/physics.md "Execution n
 repeats give each grasp a rate, and k = 2 is the tug that separates held from pivoting grasps.
 The Table I top-K simulation stays the nominal lift-and-hold test unless ``sim_noise``.
 
+``ppgp evaluate --sensitivity`` runs the calibration set again at each point of the
+``[sensitivity]`` grid, one variable at a time, the others at the campaign's values (grip
+force 1x, the plan's mean friction, ``noise_scale``); ``--convergence`` runs it again with one
+``[convergence]`` change at a time (same seeds, same perturbations) and counts the outcomes
+that flip (:mod:`sim.evaluation.sensitivity`). A table given lists the variables run; left
+out, the defaults (:data:`DEFAULT_GRID`, :data:`DEFAULT_CONVERGENCE`) are run.
+
 Paths are relative to the campaign file's folder. A part with several labels is a nested
 study (paper Fig. 6): its Table I entry uses the first (smallest) label, and it gets the
 privacy-coverage and robustness-coverage curves. ``--n``, ``--sim-grasps`` and the other
@@ -82,6 +99,26 @@ from sim.perturbation import NOISE_MODES
 from sim.simulate import MAX_REPEATS, MAX_TUG_K
 
 UNITS = ("auto", "m", "cm", "mm", "in")
+SENSITIVITY_VARIABLES = {
+    "grip_force": ("times the gripper's max_grip_force", 0.0, 10.0, "e.g. [0.05, 0.25]"),
+    "mu": ("the part's mean friction coefficient", 0.0, 2.0, "e.g. [0.3, 0.8]"),
+    "noise_scale": ("the factor on the plan's sigmas", None, 10.0, "e.g. [0.5, 1.0]"),
+}
+"""The variables of a ``[sensitivity]`` grid: (what, low (exclusive; None: 0 inclusive), high,
+hint)."""
+DEFAULT_GRID = (("grip_force", 0.05), ("grip_force", 0.25), ("mu", 0.3), ("mu", 0.8),
+                ("noise_scale", 0.5), ("noise_scale", 1.0))
+"""The grid of ``--sensitivity`` without a ``[sensitivity]`` table, as (variable, value)
+points: 3.5 and 17.5 N of the Franka hand's 70 N (a part of 0.1 kg under its weight and a 2 m g
+tug needs about 3 N per finger at mu 0.5), friction 0.3 and 0.8 about P_F's 0.5, and half and
+all of the plan's sigmas about the calibration set's 0.25 (``noise_scale`` points are left out
+under ``noise = "none"``)."""
+CONVERGENCE_VARIANTS = ("time_step", "solver_iterations", "coacd_threshold")
+DEFAULT_CONVERGENCE = (("time_step", 0.001), ("solver_iterations", 150),
+                       ("coacd_threshold", None))
+"""The variants of ``--convergence`` without a ``[convergence]`` table: 1 ms steps (the
+harness: 1/240 s), 150 solver iterations (50), and half the campaign's coacd threshold
+(None here)."""
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
 
 
@@ -204,6 +241,27 @@ class Campaign:
     name: str
     settings: Settings
     parts: tuple[PartEntry, ...]
+    sensitivity: tuple[tuple[str, float], ...] | None = None
+    """The ``[sensitivity]`` grid points (variable, value) in file order; None: the default
+    (:meth:`sensitivity_grid`)."""
+    convergence: tuple[tuple[str, float], ...] | None = None
+    """The ``[convergence]`` variants (variant, value); None: the default."""
+
+    def sensitivity_grid(self) -> tuple[tuple[str, float], ...]:
+        """The grid points ``--sensitivity`` runs (the table's, else :data:`DEFAULT_GRID`
+        without ``noise_scale`` under noise "none")."""
+        if self.sensitivity is not None:
+            return self.sensitivity
+        return tuple(p for p in DEFAULT_GRID
+                     if p[0] != "noise_scale" or self.settings.noise == "plan")
+
+    def convergence_variants(self) -> tuple[tuple[str, float], ...]:
+        """The variants ``--convergence`` runs (the table's, else :data:`DEFAULT_CONVERGENCE`
+        with half the campaign's coacd threshold)."""
+        if self.convergence is not None:
+            return self.convergence
+        return tuple((name, self.settings.coacd_threshold / 2 if value is None else value)
+                     for name, value in DEFAULT_CONVERGENCE)
 
     def with_overrides(self, **overrides: Any) -> Campaign:
         """The campaign with some settings replaced (None values are ignored)."""
@@ -292,6 +350,58 @@ def _settings(raw: Any) -> Settings:
     return Settings(**values)
 
 
+def _sensitivity(raw: Any, settings: Settings) -> tuple[tuple[str, float], ...] | None:
+    """The ``[sensitivity]`` table as grid points (None if absent), checked."""
+    if raw is None:
+        return None
+    if not isinstance(raw, dict) or not raw:
+        raise PpgpError("campaign [sensitivity] must be a table naming one or more of "
+                        f"{', '.join(SENSITIVITY_VARIABLES)}, each a list of values")
+    points = []
+    for name, values in raw.items():
+        where = f"campaign [sensitivity] {name}"
+        if name not in SENSITIVITY_VARIABLES:
+            raise PpgpError(f"{where}: unknown variable; give one of "
+                            f"{', '.join(SENSITIVITY_VARIABLES)}")
+        what, low, high, hint = SENSITIVITY_VARIABLES[name]
+        if not isinstance(values, list) or not values:
+            raise PpgpError(f"{where} = {values!r}: give a list of values ({hint})")
+        if name == "noise_scale" and settings.noise != "plan":
+            raise PpgpError(f'{where}: noise_scale scales the plan\'s noise, and [defaults] '
+                            f'noise is {settings.noise!r}: set noise = "plan" or leave it out')
+        checked = [check_real(v, f"{where} =", what, 0.0 if low is None else low, high,
+                              low_open=low is not None, hint=hint) for v in values]
+        if len(set(checked)) != len(checked):
+            raise PpgpError(f"{where} = {values!r}: a value appears twice")
+        points += [(name, v) for v in checked]
+    return tuple(points)
+
+
+def _convergence(raw: Any) -> tuple[tuple[str, float], ...] | None:
+    """The ``[convergence]`` table as variants (None if absent), checked."""
+    if raw is None:
+        return None
+    if not isinstance(raw, dict) or not raw:
+        raise PpgpError("campaign [convergence] must be a table naming one or more of "
+                        f"{', '.join(CONVERGENCE_VARIANTS)}, each one value")
+    variants = []
+    for name, value in raw.items():
+        where = f"campaign [convergence] {name} ="
+        if name == "time_step":
+            value = check_real(value, where, "the time step in s", 0.0, 0.01, low_open=True,
+                               hint="e.g. 0.001")
+        elif name == "solver_iterations":
+            value = check_int(value, where, "the solver iterations", 1, 10000, hint="e.g. 150")
+        elif name == "coacd_threshold":
+            value = check_real(value, where, "the coacd threshold", 0.0, 1.0, low_open=True,
+                               hint="e.g. 0.01")
+        else:
+            raise PpgpError(f"campaign [convergence] {name}: unknown variant; give one of "
+                            f"{', '.join(CONVERGENCE_VARIANTS)}")
+        variants.append((name, value))
+    return tuple(variants)
+
+
 def read_campaign(path: str | Path) -> Campaign:
     """Parse and check a campaign file (PpgpError naming the mistake on any problem)."""
     path = Path(path)
@@ -303,10 +413,10 @@ def read_campaign(path: str | Path) -> Campaign:
         raise PpgpError(f"cannot read campaign file {path}: {error}") from None
     except tomllib.TOMLDecodeError as error:
         raise PpgpError(f"campaign file {path} is not valid TOML: {error}") from None
-    unknown = sorted(set(raw) - {"name", "defaults", "part"})
+    unknown = sorted(set(raw) - {"name", "defaults", "sensitivity", "convergence", "part"})
     if unknown:
         raise PpgpError(f"campaign file {path}: unknown key {unknown[0]!r}; a campaign has "
-                        "name, [defaults] and [[part]] tables")
+                        "name, [defaults], [sensitivity], [convergence] and [[part]] tables")
     name = _check_name(raw.get("name", path.stem), f"campaign file {path}")
     parts_raw = raw.get("part")
     if not isinstance(parts_raw, list) or not parts_raw:
@@ -319,7 +429,9 @@ def read_campaign(path: str | Path) -> Campaign:
     if duplicate:
         raise PpgpError(f"campaign file {path}: two parts are named {duplicate!r}; names must "
                         "be unique")
-    return Campaign(name, _settings(raw.get("defaults")), parts)
+    settings = _settings(raw.get("defaults"))
+    return Campaign(name, settings, parts, _sensitivity(raw.get("sensitivity"), settings),
+                    _convergence(raw.get("convergence")))
 
 
 def one_part_campaign(part: str, units: str, labels: list[str] | tuple[str, ...]) -> Campaign:

@@ -29,6 +29,15 @@ Per part (:func:`evaluate_part`), on the owner's side with the TRUE part at hand
    statistics of P_F over these trials, per method and pooled, and ``calibration_grasps.csv``
    the per-grasp rates.
 
+6. With ``sensitivity`` / ``convergence`` (``ppgp evaluate --sensitivity --convergence``),
+   the calibration set of every method again at each point of the campaign's sensitivity
+   grid and under each convergence variant, one change at a time, with the same seeds
+   (:mod:`sim.evaluation.sensitivity`), into ``sensitivity/<method>.<variable>-<value>
+   .trials.jsonl`` and ``convergence/<method>.<variant>-<value>.trials.jsonl`` (resumed);
+   metrics.json ``sensitivity`` (per point: lift rate, P_F's statistics, failure causes and
+   their change from the campaign's run) and ``convergence`` (per variant: the trials whose
+   outcome flips).
+
 Files under ``report/work/<part>/``: ``<method>.ppgp`` (the upload package),
 ``<method>.grasps.json`` (the plan; reused when it holds a plan of the same package, gripper
 and parameters), ``<method>.trials.jsonl`` (the trial log, resumed), the stage results of
@@ -54,6 +63,7 @@ import numpy as np
 
 from grippers import ParallelJawGripper, load_gripper
 from planner.coverage import mesh_diameter
+from planner.errors import PpgpError
 from planner.jsonio import write_json_atomic
 from planner.owner.audit import audit_package
 from planner.owner.labels import Labels
@@ -86,6 +96,13 @@ from sim.evaluation.figures import (
 from sim.evaluation.calibration import calibration
 from sim.evaluation.metrics import PAPER_TABLE1, findings, method_summary, table1
 from sim.evaluation.report import write_csv_atomic, write_report
+from sim.evaluation.sensitivity import (
+    convergence_metrics,
+    point_changes,
+    sensitivity_metrics,
+    study_name,
+    variant_changes,
+)
 from sim.simulate import read_grasps, simulate, summary_of
 from sim.true_collision import TrueCollision
 
@@ -100,6 +117,9 @@ TAU0 = "tau0"
 """Prefix of the tau = 0 plans (``tau0.<method>.grasps.json``) the calibration set is drawn
 from."""
 MAX_FACES = 1_000_000
+SENSITIVITY = "sensitivity"
+CONVERGENCE = "convergence"
+"""The two studies of step 6 (also their metrics.json keys and work folders)."""
 
 
 @dataclass(frozen=True)
@@ -121,7 +141,8 @@ class PartRun:
     ``seconds`` per method and stage, ``trials`` (p_f, success) pairs of every simulated
     Table I trial, ``calibration_rows`` the calibration set's trial rows (each with
     ``method``; in method, pose, grasp, repeat order), the ``figure6`` series (None unless the part is nested), the two ``figure7``
-    views and ``figure7_method``, the method whose package and plan the right view shows."""
+    views and ``figure7_method``, the method whose package and plan the right view shows, and
+    ``studies``, the rows of each sensitivity point and convergence variant run."""
 
     metrics: dict
     seconds: dict
@@ -130,6 +151,9 @@ class PartRun:
     figure6: dict | None
     figure7: tuple
     figure7_method: str
+    studies: dict = dataclasses.field(default_factory=dict)
+    """(kind, variable, value) -> the rows of that sensitivity point or convergence variant
+    (every method's, as ``calibration_rows``)."""
 
 
 # --------------------------------------------------------------------------- helpers
@@ -184,6 +208,8 @@ class _PartEvaluation:
         self._packages: dict[tuple[str, int], UploadPackage] = {}
         self._plans: dict[str, dict] = {}
         """The grasps document of each method evaluated so far."""
+        self._chosen: dict = {}
+        """The calibration set (a GraspsFile) of each method drawn so far."""
         self.executable = self._executable_set()
 
     def say(self, message: str) -> None:
@@ -329,16 +355,36 @@ class _PartEvaluation:
                                    self.gripper, self.tau0_params(method), self.options.workers)
         timing = self.seconds.setdefault(method, {})
         timing["calibration_plan"] = seconds
-        chosen = select(read_grasps(path), self.calibration_poses(doc), s.calibration_per_bin,
-                        s.calibration_bins, self.options.seed, method)
+        self._chosen[method] = select(read_grasps(path), self.calibration_poses(doc),
+                                      s.calibration_per_bin, s.calibration_bins,
+                                      self.options.seed, method)
         start = time.perf_counter()
-        run = simulate(self.part, chosen, self.folder / f"{method}.calibration.trials.jsonl",
-                       **self._execution(True))
+        rows = self._set_rows(method, self.folder / f"{method}.calibration.trials.jsonl", {})
         timing["calibration_simulate"] = time.perf_counter() - start
+        return rows
+
+    def _set_rows(self, method: str, log: Path, changes: dict) -> list[dict]:
+        """The calibration set of ``method`` (:meth:`calibration_set` drew it) simulated into
+        ``log`` (resumed) under the campaign's execution with ``changes`` (simulate()
+        keywords); its rows, each with ``part`` and ``method``, in pose, grasp, repeat
+        order."""
+        chosen = self._chosen[method]
+        run = simulate(self.part, chosen, log, **{**self._execution(True), **changes})
         wanted = {(p["pose_id"], g["id"]) for p in chosen.poses for g in p["grasps"]}
         rows = [r for r in run.rows if (r["pose_id"], r["grasp_id"]) in wanted]
         rows.sort(key=lambda r: (r["pose_id"], r["grasp_id"], r["repeat"]))
         return [{**r, "part": self.entry.name, "method": method} for r in rows]
+
+    def study(self, kind: str, method: str, name: str, changes: dict) -> list[dict]:
+        """The calibration set of ``method`` rerun under ``changes`` (a sensitivity point or
+        a convergence variant, :mod:`sim.evaluation.sensitivity`) into
+        ``<kind>/<method>.<name>.trials.jsonl``; its rows as :meth:`_set_rows`."""
+        start = time.perf_counter()
+        rows = self._set_rows(method, self.folder / kind / f"{method}.{name}.trials.jsonl",
+                              changes)
+        timing = self.seconds.setdefault(method, {})
+        timing[kind] = timing.get(kind, 0.0) + time.perf_counter() - start
+        return rows
 
     # ----------------------------------------------------------------- Figure 6
 
@@ -394,9 +440,12 @@ def _empty() -> GraspArrays:
 
 
 def evaluate_part(entry: PartEntry, loaded: tuple[Part, list[Labels]], settings: Settings,
-                  folder: Path, gripper: ParallelJawGripper, options: RunOptions) -> PartRun:
+                  folder: Path, gripper: ParallelJawGripper, options: RunOptions,
+                  studies: tuple = ()) -> PartRun:
     """Every measurement of one campaign part (module docstring), into ``folder``;
-    ``loaded`` is :func:`load_entry` of it."""
+    ``loaded`` is :func:`load_entry` of it; ``studies`` the (kind, variable, value, changes)
+    of the sensitivity points and convergence variants to run (module docstring, step 6;
+    ``changes`` their simulate() keywords)."""
     run = _PartEvaluation(entry, loaded, settings, folder, gripper, options)
     methods = {}
     run.say("unmasked baseline")
@@ -423,9 +472,15 @@ def evaluate_part(entry: PartEntry, loaded: tuple[Part, list[Labels]], settings:
                 f"{settings.repeats} trials each")
         for method in (UNMASKED, *settings.methods):
             calibration_rows += run.calibration_set(method)
+    study_rows = {}
+    for kind, variable, value, changes in studies:
+        run.say(f"{kind}: {variable} = {value:g}")
+        study_rows[kind, variable, value] = [
+            row for method in (UNMASKED, *settings.methods)
+            for row in run.study(kind, method, study_name(variable, value), changes)]
     shown = "hull" if "hull" in settings.methods else settings.methods[-1]
     return PartRun(metrics, run.seconds, run.trials, calibration_rows, figure6,
-                   run.figure7(shown, methods[shown]["coverage_top_pose"]), shown)
+                   run.figure7(shown, methods[shown]["coverage_top_pose"]), shown, study_rows)
 
 
 # --------------------------------------------------------------------------- the campaign
@@ -467,11 +522,49 @@ def _sample_check(per_part: list[dict], methods: list[str], settings: Settings) 
     }
 
 
-def evaluate(campaign: Campaign, folder: str | Path, options: RunOptions) -> dict:
-    """Run ``campaign`` into ``folder`` (module docstring); returns the metrics document."""
+def _studies(campaign: Campaign, gripper: ParallelJawGripper, sensitivity: bool,
+             convergence: bool) -> tuple:
+    """The (kind, variable, value, changes) of the studies asked for, in grid order;
+    ``changes`` their simulate() keywords."""
+    if (sensitivity or convergence) and not campaign.settings.calibration_per_bin:
+        option = "--sensitivity" if sensitivity else "--convergence"
+        raise PpgpError(f"{option} reruns the calibration set, and calibration_per_bin is 0: "
+                        "give --calibration-per-bin N (N >= 1)")
+    points = tuple((SENSITIVITY, v, x, point_changes(v, x, gripper.max_grip_force))
+                   for v, x in campaign.sensitivity_grid() if sensitivity)
+    return points + tuple((CONVERGENCE, v, x, variant_changes(v, x))
+                          for v, x in campaign.convergence_variants() if convergence)
+
+
+def _study_metrics(campaign: Campaign, gripper: ParallelJawGripper, studies: tuple,
+                   baseline: list, rows: dict, seed: int) -> dict:
+    """metrics.json ``sensitivity`` and ``convergence`` (None for a study not run)."""
+    s = campaign.settings
+    methods = [UNMASKED, *s.methods]
+
+    def runs(kind: str) -> list:
+        return [(v, x, changes, rows[k, v, x]) for k, v, x, changes in studies if k == kind]
+
+    points, variants = runs(SENSITIVITY), runs(CONVERGENCE)
+    return {
+        SENSITIVITY: sensitivity_metrics(
+            baseline, points, methods, seed, s.calibration_bins,
+            {"grip_force": 1.0, "grip_force_n": gripper.max_grip_force,
+             "mu": baseline[0]["noise"]["mu"] if baseline else None,  # the plans' mean
+             "noise_scale": s.noise_scale if s.noise == "plan" else None}) if points else None,
+        CONVERGENCE: convergence_metrics(baseline, variants, methods, seed,
+                                         s.calibration_bins) if variants else None}
+
+
+def evaluate(campaign: Campaign, folder: str | Path, options: RunOptions,
+             sensitivity: bool = False, convergence: bool = False) -> dict:
+    """Run ``campaign`` into ``folder`` (module docstring); returns the metrics document.
+    ``sensitivity`` / ``convergence``: also rerun the calibration set over the campaign's
+    sensitivity grid / convergence variants (step 6)."""
     folder = Path(folder)
     settings = campaign.settings
     gripper = load_gripper(settings.gripper)
+    studies = _studies(campaign, gripper, sensitivity, convergence)
     # every part and label is checked before any work, so a mistake in the last one does
     # not surface an hour into the campaign
     loaded = [load_entry(entry) for entry in campaign.parts]
@@ -479,11 +572,14 @@ def evaluate(campaign: Campaign, folder: str | Path, options: RunOptions) -> dic
         for note in part.notes:
             options.say(f"{entry.name}: {note}")
     per_part, timings, trials, calibration_rows = [], [], [], []
+    study_rows: dict[tuple, list] = {key[:3]: [] for key in studies}
     privacy, robustness, figure7 = [], [], []
     for i, entry in enumerate(campaign.parts):
         options.say(f"[{i + 1}/{len(campaign.parts)}] {entry.name} ({entry.file})")
         run = evaluate_part(entry, loaded[i], settings, folder / "work" / entry.name, gripper,
-                            options)
+                            options, studies)
+        for key, rows in run.studies.items():
+            study_rows[key] += rows
         per_part.append(run.metrics)
         timings.append({"name": entry.name, "methods": run.seconds})
         trials.extend(run.trials)
@@ -514,6 +610,8 @@ def evaluate(campaign: Campaign, folder: str | Path, options: RunOptions) -> dic
                            calibration_metrics(calibration_rows, methods, options.seed,
                                                settings.calibration_bins))},
         "executable_sample_check": _sample_check(per_part, methods, settings),
+        **_study_metrics(campaign, gripper, studies, calibration_rows, study_rows,
+                         options.seed),
         "figures": figures,
     }
     if calibration_rows:

@@ -9,7 +9,10 @@ quoted), so the report never asserts a result the run did not measure:
 - :func:`finding_why` - why each of the paper's Table I findings holds or not here;
 - :func:`curve_findings` - the paper's Figure 6 findings (coverage never rises with privacy or
   with the robustness threshold) checked on the run's curves;
-- :func:`figure7_caption` - what each panel of Figure 7 shows.
+- :func:`figure7_caption` - what each panel of Figure 7 shows;
+- :func:`sensitivity_reading`, :func:`convergence_reading` - how the calibration set's lift
+  rate and P_F's AUC move over the sensitivity grid, and the outcomes each convergence
+  variant flips.
 """
 
 from __future__ import annotations
@@ -23,8 +26,8 @@ METHOD_NAMES = {"unmasked": "Unmasked (baseline)", "delete": "Mesh deletion",
 SAME = 5e-4
 """Coverages closer than this are reported as equal (the report shows 3 decimals)."""
 
-__all__ = ["METHOD_NAMES", "curve_findings", "figure7_caption", "finding_why", "method_name",
-           "reading"]
+__all__ = ["METHOD_NAMES", "convergence_reading", "curve_findings", "figure7_caption",
+           "finding_why", "method_name", "point_name", "reading", "sensitivity_reading"]
 
 
 def method_name(method: str) -> str:
@@ -339,4 +342,74 @@ def calibration_reading(calibration: Mapping) -> list[str]:
                    "(it scores the contacts, not the way in)"
                    + ("; they dilute its AUC, whatever the contacts' quality."
                       if share > 0.5 else "."))
+    return out
+
+
+def point_name(variable: str, value: float, settings: Mapping | None = None) -> str:
+    """How the report names a sensitivity grid point or convergence variant; ``settings``:
+    metrics.json ``sensitivity.baseline.settings`` (the grip force in N)."""
+    if variable == "grip_force":
+        newtons = (settings or {}).get("grip_force_n")
+        return (f"grip force {value:g}x" + (f" ({value * newtons:.3g} N)" if newtons else ""))
+    names = {"mu": "friction mu {:g}", "noise_scale": "noise {:g}x the plan's sigmas",
+             "time_step": "time step {:g} s", "solver_iterations": "{:g} solver iterations",
+             "coacd_threshold": "coacd threshold {:g}"}
+    return names.get(variable, variable + " {:g}").format(value)
+
+
+def sensitivity_reading(sensitivity: Mapping) -> list[str]:
+    """Bullets on how the lift rate and P_F's AUC move over the grid (metrics.json
+    ``sensitivity``), each from the numbers."""
+    base, points = sensitivity["baseline"], sensitivity["points"]
+    settings = base["settings"]
+    out = []
+    lifted = [(p["lift_rate"]["value"], p) for p in points if p["lift_rate"]["value"] is not None]
+    if lifted and base["lift_rate"]["value"] is not None:
+        low, high = min(lifted, key=lambda x: x[0]), max(lifted, key=lambda x: x[0])
+        text = f"The lift rate is {_interval_text(base['lift_rate'])} at the campaign's settings"
+        if len(lifted) == 1:
+            text += f", {low[0]:.2f} at {point_name(low[1]['variable'], low[1]['value'], settings)}."
+        else:
+            text += (f" and ranges over the grid from {low[0]:.2f} "
+                     f"({point_name(low[1]['variable'], low[1]['value'], settings)}) to "
+                     f"{high[0]:.2f} "
+                     f"({point_name(high[1]['variable'], high[1]['value'], settings)}).")
+        out.append(text)
+    for key, name in (("auc", "AUC"), ("auc_within_part", "AUC within part")):
+        ranked = [p for p in points if p[key]["value"] is not None]
+        if not ranked or base[key]["value"] is None:
+            continue
+        worst = max(ranked, key=lambda p: abs(p["delta"][key]))
+        chance = [point_name(p["variable"], p["value"], settings) for p in ranked
+                  if p[key]["lo"] is not None and p[key]["lo"] <= 0.5 <= p[key]["hi"]]
+        text = (f"P_F's {name} is {_interval_text(base[key])} at the campaign's settings; "
+                f"the largest move is {worst['delta'][key]:+.2f} "
+                f"({point_name(worst['variable'], worst['value'], settings)}: "
+                f"{_interval_text(worst[key])}, ceiling {_ceiling_text(worst[key])})")
+        text += (f"; its interval holds 0.5 at {', '.join(chance)}." if chance else
+                 "; no point's interval holds 0.5.")
+        out.append(text)
+    return out
+
+
+def convergence_reading(convergence: Mapping) -> list[str]:
+    """Bullets on the outcomes each convergence variant flips (metrics.json
+    ``convergence``), each from the numbers."""
+    out = []
+    for v in convergence["variants"]:
+        f = v["flips"]
+        if not f["compared"]:
+            continue
+        name = point_name(v["variant"], v["value"])
+        success = f["success"]
+        share = {"value": success["share"], "lo": success["lo"], "hi": success["hi"]}
+        text = (f"{name}: {success['count']} of {f['compared']} trials change success "
+                f"({_interval_text(share)}), {f['outcome']['count']} change outcome")
+        if f["transitions"]:
+            t = f["transitions"][0]
+            text += f" (most often {t['from']} to {t['to']}, {t['count']})"
+        text += (": the verdicts do not depend on it." if success["count"] == 0 else
+                 f"; the lift rate moves from {convergence['baseline']['lift_rate']['value']:.2f} "
+                 f"to {v['lift_rate']['value']:.2f}.")
+        out.append(text)
     return out

@@ -9,6 +9,8 @@
 - ``calibration.csv``: the reliability bins (of the calibration set, else of the Table I
   trials), with their Wilson intervals (``calibration_grasps.csv``, the set's per-grasp rates,
   is written by the evaluation, and linked when present)
+- ``sensitivity.csv``, ``convergence.csv``: per grid point and per convergence variant,
+  when metrics.json has them (``ppgp evaluate --sensitivity``, ``--convergence``)
 - ``timings.csv``: seconds per part, method and stage, only when timings are given
 - ``summary.md`` and ``index.html``: the same content (Table I ours beside the paper's, the
   findings, the per-part table, the calibration, the figures) as Markdown and as one HTML page
@@ -31,11 +33,14 @@ from urllib.parse import quote
 from planner.jsonio import write_bytes_atomic
 from sim.evaluation.explain import (
     calibration_reading,
+    convergence_reading,
     curve_findings,
     figure7_caption,
     finding_why,
     method_name,
+    point_name,
     reading,
+    sensitivity_reading,
 )
 
 CSV_DECIMALS = 6
@@ -125,6 +130,50 @@ def _reliability(calibration: dict) -> list[dict]:
 def _calibration_csv(metrics: dict) -> str:
     rows = [[b.get(f) for f in BIN_FIELDS] for b in _reliability(metrics["calibration"])]
     return _csv_text(list(BIN_FIELDS), rows)
+
+
+STUDY_STATISTICS = ("lift_rate", "auc", "auc_within_part", "spearman", "brier_trials",
+                    "brier_rates")
+
+
+def _sensitivity_csv(sensitivity: dict) -> str:
+    """One row per grid point (the campaign's settings first, variable ``campaign``): each
+    statistic's value, lo, hi (and ceiling mean where it has one) and change from the
+    campaign's settings, the trials, the approach collisions' share of the failures."""
+    base = sensitivity["baseline"]
+    header = ["variable", "value", "trials"]
+    for key in STUDY_STATISTICS:
+        header += [key, f"{key}_lo", f"{key}_hi"]
+        header += [] if key == "lift_rate" else [f"{key}_ceiling"]
+        header.append(f"delta_{key}")
+    header.append("approach_collision_share")
+
+    def row(variable, value, r, delta):
+        out = [variable, value, r["trials"]]
+        for key in STUDY_STATISTICS:
+            s = r[key]
+            out += [s["value"], s["lo"], s["hi"]]
+            out += [] if key == "lift_rate" else [(s.get("ceiling") or {}).get("mean")]
+            out.append(delta.get(key))
+        return out + [r["causes"]["not_modelled"]["share"]]
+
+    rows = [row("campaign", None, base, {})]
+    rows += [row(p["variable"], p["value"], p, p["delta"]) for p in sensitivity["points"]]
+    return _csv_text(header, rows)
+
+
+def _convergence_csv(convergence: dict) -> str:
+    """One row per convergence variant: trials compared, success and outcome flips (count,
+    share, Wilson interval), lift rate and P_F's AUC under the variant."""
+    header = ["variant", "value", "compared", "success_flips", "success_share", "success_lo",
+              "success_hi", "outcome_flips", "outcome_share", "outcome_lo", "outcome_hi",
+              "unmatched", "sim_errors", "lift_rate", "auc"]
+    rows = [[v["variant"], v["value"], v["flips"]["compared"],
+             *(v["flips"][k][f] for k in ("success", "outcome")
+               for f in ("count", "share", "lo", "hi")),
+             v["flips"]["unmatched"], v["flips"]["sim_errors"], v["lift_rate"]["value"],
+             v["auc"]["value"]] for v in convergence["variants"]]
+    return _csv_text(header, rows)
 
 
 def write_csv_atomic(path: str | os.PathLike, header: list[str], rows: list[list]) -> None:
@@ -317,6 +366,65 @@ def _calibration_section(metrics: dict) -> list[_Block]:
     return blocks
 
 
+def _sensitivity_section(sensitivity: dict) -> list[_Block]:
+    base = sensitivity["baseline"]
+    settings = base["settings"]
+    campaign = ", ".join(x for x in (
+        f"grip force {settings['grip_force_n']:g} N",
+        None if settings["mu"] is None else f"mu {settings['mu']:g}",
+        None if settings["noise_scale"] is None else f"noise {settings['noise_scale']:g}x")
+        if x)
+
+    def row(name, r, delta):
+        def moved(key):
+            return "" if key not in delta else (
+                "n/a" if delta[key] is None else f"{delta[key]:+.3f}")
+        return [name, str(r["trials"]), _with_ceiling(r["lift_rate"]), moved("lift_rate"),
+                _with_ceiling(r["auc"]), moved("auc"), _with_ceiling(r["auc_within_part"]),
+                moved("auc_within_part"), _with_ceiling(r["spearman"]),
+                _with_ceiling(r["brier_rates"]),
+                f"{r['causes']['not_modelled']['count']} / {r['causes']['failures']}"]
+
+    table = _Table(["settings", "trials", "lift rate", "change", "AUC", "change",
+                    "AUC within part", "change", "Spearman", "Brier (rates)",
+                    "approach collisions / failures"],
+                   [row(f"campaign ({campaign})", base, {})]
+                   + [row(point_name(p["variable"], p["value"], settings), p, p["delta"])
+                      for p in sensitivity["points"]])
+    methods = _Table(["settings", *(method_name(m) for m in base["methods"])],
+                     [[name, *(f"{_fixed(r['lift_rate']['value'], 2)} / "
+                               f"{_fixed(r['auc']['value'], 2)}" for r in x["methods"].values())]
+                      for name, x in [("campaign", base)] + [
+                          (point_name(p["variable"], p["value"], settings), p)
+                          for p in sensitivity["points"]]])
+    return ["The calibration set rerun with one setting changed at a time (the same grasps "
+            "and trial seeds; intervals 95 %, ceilings those of a perfect predictor on the "
+            "same grasps; 'change' is the value minus the campaign's):", table,
+            _Bullets(sensitivity_reading(sensitivity)),
+            "Per method, lift rate / P_F's AUC:", methods]
+
+
+def _convergence_section(convergence: dict) -> list[_Block]:
+    def share(r):
+        return f"{r['count']} ({_fixed(r['share'], 3)} [{_fixed(r['lo'], 3)}, {_fixed(r['hi'], 3)}])"
+
+    base = convergence["baseline"]
+    table = _Table(["variant", "trials compared", "success flips", "outcome flips",
+                    "lift rate", "AUC", "most frequent changes"],
+                   [[point_name(v["variant"], v["value"]), str(v["flips"]["compared"]),
+                     share(v["flips"]["success"]), share(v["flips"]["outcome"]),
+                     f"{_fixed(base['lift_rate']['value'], 3)} -> "
+                     f"{_fixed(v['lift_rate']['value'], 3)}",
+                     f"{_fixed(base['auc']['value'], 3)} -> {_fixed(v['auc']['value'], 3)}",
+                     "; ".join(f"{t['from']} -> {t['to']} {t['count']}"
+                               for t in v["flips"]["transitions"][:3]) or "none"]
+                    for v in convergence["variants"]])
+    return ["The calibration set rerun with one integration or geometry setting changed at a "
+            "time against the campaign's (1/240 s, 50 solver iterations, its coacd "
+            "threshold), the same seeds and perturbations, trial by trial (shares with Wilson "
+            "95 % intervals):", table, _Bullets(convergence_reading(convergence))]
+
+
 def _figure_files(metrics: dict) -> list[tuple[str, str]]:
     """(file, caption) of every figure metrics lists, in report order."""
     figures = metrics.get("figures", {})
@@ -351,8 +459,12 @@ def _document(folder: Path, metrics: dict, csv_files: list[str]) -> list[tuple[s
     if findings:
         sections.append(("The paper's findings on this run", findings))
     sections += [("Per part", _per_part_section(metrics)),
-                 ("Calibration", _calibration_section(metrics)),
-                 ("Figures", figures or ["No figure was rendered."]),
+                 ("Calibration", _calibration_section(metrics))]
+    if metrics.get("sensitivity"):
+        sections.append(("Sensitivity", _sensitivity_section(metrics["sensitivity"])))
+    if metrics.get("convergence"):
+        sections.append(("Convergence", _convergence_section(metrics["convergence"])))
+    sections += [("Figures", figures or ["No figure was rendered."]),
                  ("Files", [_Links(files)])]
     return sections
 
@@ -437,6 +549,10 @@ def write_report(folder: str | os.PathLike, metrics: dict, timings: dict | None 
     tables = {"table1.csv": _table1_csv(metrics), "per_part.csv": _per_part_csv(metrics),
               "coverage_poses.csv": _coverage_poses_csv(metrics),
               "calibration.csv": _calibration_csv(metrics)}
+    if metrics.get("sensitivity"):
+        tables["sensitivity.csv"] = _sensitivity_csv(metrics["sensitivity"])
+    if metrics.get("convergence"):
+        tables["convergence.csv"] = _convergence_csv(metrics["convergence"])
     if timings is not None:
         tables["timings.csv"] = _timings_csv(timings)
     for name, text in tables.items():
