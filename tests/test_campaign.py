@@ -10,7 +10,7 @@ import pytest
 
 from planner.errors import PpgpError
 from planner.owner.part import load_part
-from sim.evaluation.campaign import Settings, one_part_campaign, read_campaign
+from sim.evaluation.campaign import DEFAULT_GRID, Settings, one_part_campaign, read_campaign
 from tests.helpers import assert_user_error, run_cli
 
 GOOD = """
@@ -115,7 +115,7 @@ def test_the_one_part_form_names_the_part_after_its_file(tmp_path, monkeypatch):
      "labels or features, not both"),
     ("[[part]]\nname='a'\nfile='builtin:flange'\n", "or give features"),
     ("[sensitivity]\nspeed=[1]\n[[part]]\nname='a'\nfile='a'\nlabels=['l']\n",
-     "[sensitivity] speed: unknown variable"),
+     "[sensitivity] speed: unknown key"),
     ("[sensitivity]\n[[part]]\nname='a'\nfile='a'\nlabels=['l']\n",
      "[sensitivity] must be a table naming"),
     ("sensitivity=3\n[[part]]\nname='a'\nfile='a'\nlabels=['l']\n",
@@ -141,7 +141,7 @@ def test_the_one_part_form_names_the_part_after_its_file(tmp_path, monkeypatch):
     ("[convergence]\ncoacd_threshold=[0.01]\n[[part]]\nname='a'\nfile='a'\nlabels=['l']\n",
      "[convergence] coacd_threshold = [0.01]"),
     ("[convergence]\ngravity=1\n[[part]]\nname='a'\nfile='a'\nlabels=['l']\n",
-     "[convergence] gravity: unknown variant"),
+     "[convergence] gravity: unknown key"),
 ])
 def test_a_bad_campaign_is_one_line_naming_the_mistake(tmp_path, text, fragment):
     path = _write(tmp_path, text)
@@ -192,3 +192,19 @@ def test_features_that_the_part_lacks_or_that_are_not_nested_are_refused(tmp_pat
         assert fragment in str(error.value) and "\n" not in str(error.value)
         assert_user_error(run_cli("evaluate", path, "-o", tmp_path / "r"), fragment)
         assert not (tmp_path / "r").exists()
+
+
+def test_the_default_study_grids_follow_the_campaign(tmp_path):
+    part = "[[part]]\nname='a'\nfile='builtin:flange'\nfeatures=[['bolt_circle']]\n"
+    plain = read_campaign(_write(tmp_path, part))
+    assert plain.sensitivity_grid() == DEFAULT_GRID
+    assert plain.convergence_variants() == (("time_step", 0.001), ("solver_iterations", 150),
+                                            ("coacd_threshold", 0.01))
+    nominal = read_campaign(_write(tmp_path, "[defaults]\nnoise='none'\ncoacd_threshold=0.05\n"
+                                   + part))
+    assert all(variable != "noise_scale" for variable, _ in nominal.sensitivity_grid())
+    assert nominal.convergence_variants()[-1] == ("coacd_threshold", 0.025)
+    given = read_campaign(_write(tmp_path, "[sensitivity]\nmu=[0.2, 1]\n[convergence]\n"
+                                 "solver_iterations=100\n" + part))
+    assert given.sensitivity_grid() == (("mu", 0.2), ("mu", 1.0))
+    assert given.convergence_variants() == (("solver_iterations", 100),)

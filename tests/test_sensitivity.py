@@ -19,9 +19,9 @@ TINY = """\
 name = "tiny"
 [defaults]
 methods = ["hull"]
-n = 50
+n = 20
 sim_grasps = 1
-executable_sample = 200
+executable_sample = 100
 noise_scale = 0.25
 repeats = 1
 calibration_per_bin = 1

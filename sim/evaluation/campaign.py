@@ -350,19 +350,27 @@ def _settings(raw: Any) -> Settings:
     return Settings(**values)
 
 
-def _sensitivity(raw: Any, settings: Settings) -> tuple[tuple[str, float], ...] | None:
-    """The ``[sensitivity]`` table as grid points (None if absent), checked."""
+def _study_table(raw: Any, table: str, names, each: str, check) -> tuple | None:
+    """A ``[sensitivity]`` or ``[convergence]`` table (None if absent) as the concatenation
+    of ``check(name, value, where)`` (a tuple of (name, value) pairs) over its keys, in file
+    order; it must be a non-empty table of ``names``, ``each`` says what each one holds."""
     if raw is None:
         return None
     if not isinstance(raw, dict) or not raw:
-        raise PpgpError("campaign [sensitivity] must be a table naming one or more of "
-                        f"{', '.join(SENSITIVITY_VARIABLES)}, each a list of values")
-    points = []
-    for name, values in raw.items():
-        where = f"campaign [sensitivity] {name}"
-        if name not in SENSITIVITY_VARIABLES:
-            raise PpgpError(f"{where}: unknown variable; give one of "
-                            f"{', '.join(SENSITIVITY_VARIABLES)}")
+        raise PpgpError(f"campaign [{table}] must be a table naming one or more of "
+                        f"{', '.join(names)}, each {each}")
+    out = ()
+    for name, value in raw.items():
+        if name not in names:
+            raise PpgpError(f"campaign [{table}] {name}: unknown key; give one of "
+                            f"{', '.join(names)}")
+        out += check(name, value, f"campaign [{table}] {name}")
+    return out
+
+
+def _sensitivity(raw: Any, settings: Settings) -> tuple[tuple[str, float], ...] | None:
+    """The ``[sensitivity]`` table as grid points (None if absent), checked."""
+    def check(name: str, values: Any, where: str) -> tuple:
         what, low, high, hint = SENSITIVITY_VARIABLES[name]
         if not isinstance(values, list) or not values:
             raise PpgpError(f"{where} = {values!r}: give a list of values ({hint})")
@@ -373,33 +381,26 @@ def _sensitivity(raw: Any, settings: Settings) -> tuple[tuple[str, float], ...] 
                               low_open=low is not None, hint=hint) for v in values]
         if len(set(checked)) != len(checked):
             raise PpgpError(f"{where} = {values!r}: a value appears twice")
-        points += [(name, v) for v in checked]
-    return tuple(points)
+        return tuple((name, v) for v in checked)
+
+    return _study_table(raw, "sensitivity", SENSITIVITY_VARIABLES, "a list of values", check)
 
 
 def _convergence(raw: Any) -> tuple[tuple[str, float], ...] | None:
     """The ``[convergence]`` table as variants (None if absent), checked."""
-    if raw is None:
-        return None
-    if not isinstance(raw, dict) or not raw:
-        raise PpgpError("campaign [convergence] must be a table naming one or more of "
-                        f"{', '.join(CONVERGENCE_VARIANTS)}, each one value")
-    variants = []
-    for name, value in raw.items():
-        where = f"campaign [convergence] {name} ="
+    def check(name: str, value: Any, where: str) -> tuple:
+        where += " ="
         if name == "time_step":
             value = check_real(value, where, "the time step in s", 0.0, 0.01, low_open=True,
                                hint="e.g. 0.001")
         elif name == "solver_iterations":
             value = check_int(value, where, "the solver iterations", 1, 10000, hint="e.g. 150")
-        elif name == "coacd_threshold":
+        else:
             value = check_real(value, where, "the coacd threshold", 0.0, 1.0, low_open=True,
                                hint="e.g. 0.01")
-        else:
-            raise PpgpError(f"campaign [convergence] {name}: unknown variant; give one of "
-                            f"{', '.join(CONVERGENCE_VARIANTS)}")
-        variants.append((name, value))
-    return tuple(variants)
+        return ((name, value),)
+
+    return _study_table(raw, "convergence", CONVERGENCE_VARIANTS, "one value", check)
 
 
 def read_campaign(path: str | Path) -> Campaign:
