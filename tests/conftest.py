@@ -75,7 +75,8 @@ def pytest_configure(config) -> None:
 
 
 LONGEST_FIRST = ("test_evaluate.py", "test_privacy_end_to_end.py", "test_simulate.py",
-                 "test_plan.py", "test_api.py", "test_cli.py", "test_without_shared_parts.py",
+                 "test_plan.py", "test_api.py", "test_cli.py", "test_sensitivity.py",
+                 "test_without_shared_parts.py",
                  "test_masking.py", "test_trial.py")
 """The test files that take longest (a minute or more each on 2 cores, from a run's
 ``--junitxml`` times), longest first: they start first, so that pytest-xdist's two workers
