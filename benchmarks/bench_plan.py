@@ -14,7 +14,9 @@ and seconds per returned grasp (both of the pf plan; the pose's seconds include 
 and candidate generation), and the process's peak memory. ``--margin`` sets the clearance
 margin of every plan (default: the planner's). ``--coverage`` masks every shared
 part with a box label over the first third of its longest axis with each method and plans all
-poses at ``--n`` grasps (default 1,000), printing how many grasps each returns.
+poses at ``--n`` grasps (default 1,000), printing how many grasps each returns (in all poses,
+in the most probable one, and how many of them slid along the pads); ``--parts NAME ...``
+restricts it to those shared parts.
 """
 
 from __future__ import annotations
@@ -37,7 +39,6 @@ from planner.owner.stable_poses import part_stable_poses
 from planner.owner.upload import build_package
 from planner.service.candidates import antipodal_pairs, candidate_contacts, grasps_from_pairs
 from planner.service.collision import CollisionChecker
-from planner.service.gripper_pose import approach_for_pose, gripper_frames
 from planner.service.plan import PlanParams, plan_grasps
 from planner.service.rays import RayScene
 from planner.service.robustness import (
@@ -90,7 +91,7 @@ def ps_rate(package, gripper, margin, count=2000) -> float:
     centers, axes, widths = first_candidates(package, gripper)
     pose = package.poses[0].T_table_part
     checker = CollisionChecker(package.vertices, package.faces, gripper, margin=margin)
-    frames = gripper_frames(centers, axes, approach_for_pose(axes, pose)[0])
+    frames = checker.grasp_frames(centers, axes, widths, pose)[2]
     free = np.flatnonzero(checker.check(frames, widths, pose).free)[:count]
     scene = RayScene(package.vertices, package.faces)
     start = time.perf_counter()
@@ -144,9 +145,15 @@ def speed_table(gripper, margin, ps_workers) -> None:
           f"{max(ps_seconds):.2f} s; peak memory {peak_mb():.0f} MB")
 
 
-def coverage_run(gripper, n: int, margin: float) -> None:
+def coverage_run(gripper, n: int, margin: float, parts: list[str] | None) -> None:
     empty = 0
-    for name, path in shared_files().items():
+    files = shared_files()
+    unknown = sorted(set(parts or []) - set(files))
+    if unknown:
+        raise SystemExit(f"--parts: no shared part named {', '.join(unknown)}")
+    for name, path in files.items():
+        if parts and name not in parts:
+            continue
         part = load_part(path)
         row = []
         for method in METHODS:
@@ -155,7 +162,9 @@ def coverage_run(gripper, n: int, margin: float) -> None:
                                    PlanParams(n=n, clearance_margin=margin))
             counts = [len(p["grasps"]) for p in document["poses"]]
             empty += sum(counts) == 0
-            row.append(f"{method} {sum(counts):6d} in {time.perf_counter() - start:5.1f} s")
+            slid = sum(g["slide"] > 0 for p in document["poses"] for g in p["grasps"])
+            row.append(f"{method} {sum(counts):6d} (top {counts[0]:4d}, slid {slid:5d}) in "
+                       f"{time.perf_counter() - start:5.1f} s")
         print(f"{name:30s} " + "  ".join(row))
     print(f"packages with no grasp at all: {empty}")
 
@@ -167,10 +176,12 @@ def main() -> None:
     parser.add_argument("--gripper", default="franka_hand")
     parser.add_argument("--margin", type=float, default=PlanParams().clearance_margin)
     parser.add_argument("--ps-workers", type=int, default=2)
+    parser.add_argument("--parts", nargs="+", metavar="NAME",
+                        help="--coverage on these shared parts only (MANIFEST.tsv names)")
     args = parser.parse_args()
     gripper = load_gripper(args.gripper)
     if args.coverage:
-        coverage_run(gripper, args.n, args.margin)
+        coverage_run(gripper, args.n, args.margin, args.parts)
     else:
         speed_table(gripper, args.margin, args.ps_workers)
 

@@ -2,14 +2,15 @@
 
 Dimensions are in the gripper frame documented in :mod:`grippers` (y closes, z approaches).
 A gripper is fully described by the fields of :class:`ParallelJawGripper`; its JSON file
-(format ``ppgp.gripper/1``) holds exactly those fields plus ``"format"``.
+(format ``ppgp.gripper/1``) holds exactly those fields plus ``"format"``; ``pad_length`` may be
+left out (files written before it existed), which means 0: contacts at the grasp depth only.
 """
 
 from __future__ import annotations
 
 import math
 import re
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from numbers import Real
 from typing import Any
 
@@ -53,6 +54,14 @@ class ParallelJawGripper:
     grasp_depth : float
         How far the grasp centre (the frame origin) sits behind the fingertips, along -z (m);
         at most ``finger_length``.
+    pad_length : float
+        Length of each finger pad along z (m), >= 0, centred on the grasp depth (the grasp
+        centre is the middle of the pads, as the Franka and Robotiq TCPs are): the pads run
+        from ``grasp_depth - pad_length / 2`` to ``grasp_depth + pad_length / 2`` behind the
+        fingertips, so ``pad_length / 2 <= grasp_depth`` and ``grasp_depth + pad_length / 2
+        <= finger_length``. The contacts may sit anywhere on them: the planner slides a
+        gripper back along its approach by up to :attr:`tip_slide` to clear the table. 0 keeps
+        the contacts at the grasp depth (no slide); an optional key in the JSON form.
     palm_size : tuple of 3 float
         Palm box extents along x, y, z (m); its y extent must hold both fingers at the
         widest opening (``>= max_opening + 2 * finger_thickness``).
@@ -74,6 +83,7 @@ class ParallelJawGripper:
     finger_width: float
     finger_thickness: float
     grasp_depth: float
+    pad_length: float = field(default=0.0, kw_only=True)
     palm_size: tuple[float, float, float]
     max_grip_force: float
     max_finger_speed: float
@@ -91,9 +101,9 @@ class ParallelJawGripper:
                 f"gripper {self.name!r}: source must be a text note on where the dimensions "
                 f"come from (got {self.source!r})"
             )
-        for field, (unit, upper, meaning) in _POSITIVE_FIELDS.items():
-            value = _positive(self.name, field, getattr(self, field), unit, upper, meaning)
-            object.__setattr__(self, field, value)
+        for key, (unit, upper, meaning) in _POSITIVE_FIELDS.items():
+            value = _positive(self.name, key, getattr(self, key), unit, upper, meaning)
+            object.__setattr__(self, key, value)
         object.__setattr__(self, "palm_size", self._checked_palm_size())
         if self.grasp_depth > self.finger_length:
             raise GripperError(
@@ -101,6 +111,7 @@ class ParallelJawGripper:
                 f"{self.finger_length} m; the grasp centre must lie between the fingers "
                 "(set grasp_depth to at most finger_length)"
             )
+        object.__setattr__(self, "pad_length", self._checked_pad_length())
         needed = self.max_opening + 2.0 * self.finger_thickness
         if self.palm_size[1] < needed - 1e-12:
             raise GripperError(
@@ -108,6 +119,36 @@ class ParallelJawGripper:
                 f"max_opening + 2 * finger_thickness = {needed:.6g} m; widen the palm along y "
                 "or reduce max_opening so the open fingers stay on the palm"
             )
+
+    @property
+    def tip_slide(self) -> float:
+        """How far (m) the contacts may move from the grasp depth towards the fingertips and
+        stay on the pads: ``pad_length / 2``."""
+        return self.pad_length / 2.0
+
+    def _checked_pad_length(self) -> float:
+        value = self.pad_length
+        if value != 0:
+            value = _positive(self.name, "pad_length", value, "m", MAX_LENGTH,
+                              "finger pad extent along z, centred on the grasp depth")
+        elif isinstance(value, bool) or not isinstance(value, Real):
+            raise GripperError(f"gripper {self.name!r}: pad_length must be a number m (got "
+                               f"{value!r})")
+        value = float(value)
+        tol = 1e-12
+        if value / 2.0 > self.grasp_depth + tol:
+            raise GripperError(
+                f"gripper {self.name!r}: pad_length {value} m reaches past the fingertips: the "
+                f"pads are centred on grasp_depth {self.grasp_depth} m, so pad_length may be at "
+                f"most 2 * grasp_depth = {2.0 * self.grasp_depth:.6g} m"
+            )
+        if self.grasp_depth + value / 2.0 > self.finger_length + tol:
+            raise GripperError(
+                f"gripper {self.name!r}: pad_length {value} m reaches past the finger roots: "
+                f"grasp_depth + pad_length / 2 must be at most finger_length "
+                f"{self.finger_length} m"
+            )
+        return value
 
     def _checked_palm_size(self) -> tuple[float, float, float]:
         size = self.palm_size
@@ -131,7 +172,8 @@ class ParallelJawGripper:
 
     @classmethod
     def from_dict(cls, data: Any) -> ParallelJawGripper:
-        """Build and validate a gripper from its JSON form; any missing or unknown key fails."""
+        """Build and validate a gripper from its JSON form; any missing key but ``pad_length``
+        (default 0) or any unknown key fails."""
         if not isinstance(data, dict):
             raise GripperError(
                 f"a gripper description must be a JSON object (got {type(data).__name__}); "
@@ -144,7 +186,7 @@ class ParallelJawGripper:
                 f"(got {data.get('format')!r}); add or correct it"
             )
         names = [f.name for f in fields(cls)]
-        missing = [k for k in names if k not in data]
+        missing = [k for k in names if k not in data and k != "pad_length"]
         unknown = sorted(set(data) - set(names) - {"format"})
         if missing:
             raise GripperError(
@@ -156,7 +198,7 @@ class ParallelJawGripper:
                 f"gripper {label!r}: unknown key(s) {', '.join(unknown)}; remove them "
                 f"(allowed: format, {', '.join(names)})"
             )
-        return cls(**{k: data[k] for k in names})
+        return cls(**{k: data[k] for k in names if k in data})
 
 
 def _positive(name: str, field: str, value: Any, unit: str, upper: float, meaning: str) -> float:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -16,6 +17,7 @@ from planner.owner.part import load_part
 from planner.owner.stable_poses import compute_stable_poses
 from planner.owner.surface_distance import SurfaceDistance
 from planner.owner.upload import build_package
+from planner.jsonio import dumps
 from planner.package import UploadPackage, write_package
 from planner.roles import ROLE_MASK, ROLE_PUBLIC
 from planner.service.plan import PlanParams, plan_grasps
@@ -87,7 +89,9 @@ def test_grasp_frames_follow_the_documented_convention(planned):
         assert np.allclose(R.T @ R, np.eye(3), atol=1e-9) and np.linalg.det(R) > 0
         assert np.allclose(R[:, 1], g["axis"], atol=1e-9)
         assert np.allclose(R[:, 2], g["approach"], atol=1e-9)
-        assert np.allclose(T[:3, 3], g["center"], atol=1e-12)
+        # the origin is the grasp centre, or behind it by the slide along the pads
+        assert 0.0 <= g["slide"] <= GRIPPER.tip_slide
+        assert np.allclose(T[:3, 3] + g["slide"] * R[:, 2], g["center"], atol=1e-12)
         assert 0 < g["width"] <= GRIPPER.max_opening
         down = np.array(pose["T_table_part"])[:3, :3].T @ [0, 0, -1]
         assert np.dot(g["approach"], down) >= -1e-9  # never from below the table
@@ -151,6 +155,79 @@ def test_same_seed_same_bytes_and_workers_do_not_matter(tmp_path):
     document = json.loads(a)
     assert document["format"] == "ppgp.grasps/1" and document["method"] == "bbox"
     assert document["poses"][0]["seconds"] is None
+
+
+def _plan_top_pose(part, gripper, margin, n=10000):
+    """The plan of the unmasked part's most probable pose."""
+    poses = compute_stable_poses(part.mesh, center_mass=[0.0, 0.0, 0.0])
+    package = build_package(part, mask_part(part, np.zeros(len(part.mesh.faces), bool),
+                                            "delete"), poses)
+    params = PlanParams(n=n, clearance_margin=margin, min_prob=poses[0].probability,
+                        robustness=RobustnessParams(samples=5))
+    return plan_grasps(package, gripper, params)["poses"][0]
+
+
+def _lowest_points(pose, gripper, clearance, grow=0.0):
+    """(k, 3) height (m) in the table frame of the lowest point of each grasp's palm, finger 1
+    and finger 2 boxes, each grown by ``grow`` on every side; and (k, 2) each contact's
+    distance behind the fingertips (m)."""
+    T_table_part = np.array(pose["T_table_part"])
+    heights, depths = [], []
+    for g in pose["grasps"]:
+        T = np.array(g["T_part_gripper"])
+        extents, boxes = collision_boxes(gripper, min(g["width"] + clearance, gripper.max_opening))
+        heights.append([trimesh.creation.box(extents=e + 2 * grow, transform=T_table_part @ T @ b)
+                        .vertices[:, 2].min() for e, b in zip(extents, boxes)])
+        local = (np.array(g["contacts"]) - T[:3, 3]) @ T[:3, :3]  # contacts in the gripper frame
+        assert np.all(np.abs(local[:, 0]) <= gripper.finger_width / 2)
+        depths.append(gripper.grasp_depth - local[:, 2])
+    return np.array(heights), np.array(depths)
+
+
+def test_a_thin_plate_lying_flat_is_grasped_near_the_fingertips_above_the_table(tmp_path):
+    """A 60 x 40 x 5 mm plate: its edge contacts are at most 5 mm up, below franka's 9 mm grasp
+    depth, so the contacts slide along the pads towards the fingertips, which keep the margin
+    from the table. Without pads to slide along (pad_length 0) it has no grasp at all."""
+    path = tmp_path / "plate.stl"
+    trimesh.creation.box((0.060, 0.040, 0.005)).export(path)
+    part = load_part(path, units="m")
+    margin = 0.002
+    pose = _plan_top_pose(part, GRIPPER, margin)
+    assert np.allclose(np.array(pose["T_table_part"])[2, :3], [0, 0, 1])  # lying flat
+    assert len(pose["grasps"]) >= 10
+    heights, depths = _lowest_points(pose, GRIPPER, PARAMS.clearance)
+    assert heights[:, 1:].min() >= margin - 1e-9  # the fingertips keep the margin
+    # slid no farther than needed: the boxes grown by the margin touch the table plane
+    grown, _ = _lowest_points(pose, GRIPPER, PARAMS.clearance, grow=margin)
+    np.testing.assert_allclose(grown.min(axis=1), 0.0, atol=1e-9)
+    # the contacts are on the pads (fingertip to pad_length behind it), below the plate's top
+    assert depths.min() >= 0.0 and depths.max() <= min(GRIPPER.pad_length, 0.005 - margin)
+    slides = np.array([g["slide"] for g in pose["grasps"]])
+    np.testing.assert_allclose(slides, GRIPPER.grasp_depth - depths.mean(axis=1), atol=1e-9)
+    fixed = replace(GRIPPER, pad_length=0.0)
+    assert _plan_top_pose(part, fixed, margin)["grasps"] == []
+    assert _plan_top_pose(part, fixed, 0.0)["grasps"] == []
+
+
+def test_grasps_clear_of_the_table_do_not_move(tmp_path):
+    """On a 30 mm tall block every grasp planned with the contacts held at the grasp depth is
+    planned again, the same to the byte; the pads only add grasps low on the block, each slid
+    just enough to clear the table."""
+    path = tmp_path / "block.stl"
+    trimesh.creation.box((0.060, 0.040, 0.030)).export(path)
+    part = load_part(path, units="m")
+    fixed = _plan_top_pose(part, replace(GRIPPER, pad_length=0.0), 0.0)
+    slid = _plan_top_pose(part, GRIPPER, 0.0)
+    assert np.allclose(np.array(slid["T_table_part"])[2, :3], [0, 0, 1])  # 30 mm tall
+    assert len(slid["grasps"]) < 10000  # n cut neither plan short
+    assert fixed["grasps"] and all(g["slide"] == 0.0 for g in fixed["grasps"])
+    unmoved = [g for g in slid["grasps"] if g["slide"] == 0.0]
+    assert (dumps([{k: v for k, v in g.items() if k != "id"} for g in unmoved])
+            == dumps([{k: v for k, v in g.items() if k != "id"} for g in fixed["grasps"]]))
+    moved = [g for g in slid["grasps"] if g["slide"] > 0.0]
+    assert moved and len(slid["grasps"]) == len(fixed["grasps"]) + len(moved)
+    grown, _ = _lowest_points({**slid, "grasps": moved}, GRIPPER, PARAMS.clearance)
+    np.testing.assert_allclose(grown.min(axis=1), 0.0, atol=1e-9)  # onto the table, no higher
 
 
 def _roles_package(part, private, poses):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -16,7 +17,6 @@ from planner.owner.upload import build_package
 from planner.package import write_package
 from planner.roles import ROLE_PUBLIC
 from planner.service.collision import CollisionChecker
-from planner.service.gripper_pose import approach_for_pose, gripper_frames
 from planner.service.plan import BLOCK, PlanParams, _candidates, plan_grasps
 from planner.service.rays import RayScene
 from planner.service.robustness import (
@@ -59,8 +59,8 @@ def _block(wall_gap: float | None = None, height: float = 0.040):
                                                                np.uint8)
 
 
-def _ps(mesh, scene, roles, params, margin=0.0, center=CENTER, seed=0):
-    checker = CollisionChecker(mesh.vertices, mesh.faces, GRIPPER, margin=margin)
+def _ps(mesh, scene, roles, params, margin=0.0, center=CENTER, seed=0, gripper=GRIPPER):
+    checker = CollisionChecker(mesh.vertices, mesh.faces, gripper, margin=margin)
     return probability_success(scene, roles, checker, center, AXIS, WIDTH, UPRIGHT, params,
                                np.random.default_rng(seed))
 
@@ -86,16 +86,19 @@ def test_the_margin_refuses_a_sweep_within_it_and_zero_accepts_it():
     assert _ps(*wall, QUIET, margin=0.0)[1][0] == 1.0
     assert _ps(*wall, QUIET, margin=0.002)[1][0] == 0.0
     assert _ps(*wall, QUIET, margin=0.001)[1][0] == 1.0
-    # the table: fingertips 1.5 mm above it (grasp centre at 9 + 1.5 mm)
+    # the table: fingertips 1.5 mm above it (grasp centre at 9 + 1.5 mm); with the contacts
+    # held at the grasp depth (no pads to slide along) the margin refuses it
     low = _block(height=0.020)
     center = np.array([[0.0, 0.0, 0.0105]])
-    assert _ps(*low, QUIET, margin=0.0, center=center)[1][0] == 1.0
-    assert _ps(*low, QUIET, margin=0.002, center=center)[1][0] == 0.0
+    fixed = replace(GRIPPER, pad_length=0.0)
+    assert _ps(*low, QUIET, margin=0.0, center=center, gripper=fixed)[1][0] == 1.0
+    assert _ps(*low, QUIET, margin=0.002, center=center, gripper=fixed)[1][0] == 0.0
     # the nominal check refuses it for the table, the planner's test
-    frames = gripper_frames(center, AXIS, approach_for_pose(AXIS, UPRIGHT)[0])
-    result = CollisionChecker(low[0].vertices, low[0].faces, GRIPPER, margin=0.002).check(
-        frames, WIDTH, UPRIGHT)
-    assert result.table_collision[0]
+    checker = CollisionChecker(low[0].vertices, low[0].faces, fixed, margin=0.002)
+    frames = checker.grasp_frames(center, AXIS, WIDTH, UPRIGHT)[2]
+    assert checker.check(frames, WIDTH, UPRIGHT).table_collision[0]
+    # franka's pads let it slide 0.5 mm back: free, in the nominal check and in P_S
+    assert _ps(*low, QUIET, margin=0.002, center=center)[1][0] == 1.0
 
 
 @pytest.fixture(scope="module")
@@ -125,7 +128,7 @@ def _bracket_ps(bracket, params, seed, only=None):
 def test_zero_noise_p_s_is_the_nominal_check(bracket):
     package, centers, axes, widths = bracket
     p_f, p_s, (scene, checker, pose) = _bracket_ps(bracket, QUIET, 0)
-    frames = gripper_frames(centers, axes, approach_for_pose(axes, pose)[0])
+    frames = checker.grasp_frames(centers, axes, widths, pose)[2]
     free = checker.check(frames, widths, pose).free
     closing = close_jaws(scene, centers, axes, GRIPPER.max_opening)
     faces = closing.faces

@@ -60,7 +60,7 @@ import trimesh
 
 from grippers import ParallelJawGripper, collision_boxes, fcl_collision_objects
 from planner.errors import PpgpError
-from planner.service.gripper_pose import down_in_part
+from planner.service.gripper_pose import approach_for_pose, down_in_part, gripper_frames
 from planner.service.rays import RayScene
 
 DEFAULT_BACKOFF = 0.10
@@ -227,25 +227,17 @@ class CollisionChecker:
         widths = np.asarray(widths, dtype=float).reshape(-1)
         if len(widths) != len(T) or not np.all(np.isfinite(widths) & (widths >= 0.0)):
             raise ValueError("widths must be (n,) finite and >= 0, one per gripper pose")
-        R, t = T[:, :3, :3], T[:, :3, 3]
-        max_opening = self.gripper.max_opening
-
-        too_wide = widths > max_opening
-        openings = np.minimum(widths + self.clearance, max_opening)
-        centres_g = self._centres[None] + openings[:, None, None] * _OPENING_SHIFT[None]
-        centres = np.einsum("nij,nkj->nki", R, centres_g) + t[:, None, :]  # (n, 3, 3) part
+        R = T[:, :3, :3]
+        too_wide = widths > self.gripper.max_opening
+        centres = self._box_centres(T, widths)
 
         from_below = np.zeros(len(T), dtype=bool)
         table = np.zeros(len(T), dtype=bool)
         if T_table_part is not None:
             T_table_part = np.asarray(T_table_part, dtype=float)
             from_below = ~too_wide & (R[:, :, 2] @ down_in_part(T_table_part) < -FROM_BELOW_TOL)
-            # lowest corner of each box in the table frame:
-            # centre z - sum_j |R_table_box[2, j]| h_j
-            up = T_table_part[2, :3]
-            box_z = centres @ up + T_table_part[2, 3]
-            lowest = box_z - np.abs(np.einsum("i,nij->nj", up, R)) @ self._half.T
-            table = ~(too_wide | from_below) & (lowest.min(axis=1) < -self.table_tolerance)
+            lowest = self._lowest(R, centres, T_table_part)
+            table = ~(too_wide | from_below) & (lowest < -self.table_tolerance)
         alive = ~(too_wide | from_below | table)
 
         # axis-aligned bounds of each box in the part frame against the mesh's bounds
@@ -265,6 +257,60 @@ class CollisionChecker:
         mesh_hit, queries = self._query_mesh(R, centres, near)
         mesh_hit |= edge_hit
         return CollisionResult(too_wide, from_below, table, inside, mesh_hit, queries)
+
+    def grasp_frames(
+        self, centers: np.ndarray, axes: np.ndarray, widths: np.ndarray, T_table_part: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The planner's gripper poses of grasps in a stable pose, slid along the pads where
+        the fingertips would otherwise meet the table (docs/method.md, "Grasps near the
+        fingertips").
+
+        Each pose starts as :func:`~planner.service.gripper_pose.gripper_frames` with the
+        approach of :func:`~planner.service.gripper_pose.approach_for_pose`: the contacts'
+        midpoint at the frame origin, ``grasp_depth`` behind the fingertips. Where the boxes
+        (swept, grown by the margin) then reach below the table by more than the table
+        tolerance, the gripper is moved back along its approach (-z) by the least distance
+        ``s`` that lifts their lowest corner onto the table plane: the fingertips then clear
+        the table by the margin and the contacts sit ``grasp_depth - s`` behind them. ``s``
+        may be at most ``gripper.tip_slide`` (the contacts stay on the pads); a grasp that
+        needs more, or whose approach is horizontal (sliding cannot lift it), keeps ``s = 0``
+        and fails the table test as before. A grasp that clears the table is not moved.
+
+        centers : (n, 3) float, contacts' midpoints (m, part frame); axes : (n, 3) float,
+            grasp axes; widths : (n,) float, grasp widths (m); T_table_part : (4, 4) float
+        Returns approach : (n, 3) and theta : (n,) as approach_for_pose; T_part_gripper : (n,
+            4, 4) the (slid) gripper poses; slide : (n,) float, ``s`` in metres, >= 0.
+        """
+        approach, theta = approach_for_pose(axes, T_table_part)
+        T = gripper_frames(centers, axes, approach)
+        widths = np.asarray(widths, dtype=float).reshape(-1)
+        T_table_part = np.asarray(T_table_part, dtype=float)
+        z = T[:, :3, 2]
+        lowest = self._lowest(T[:, :3, :3], self._box_centres(T, widths), T_table_part)
+        rise = z @ down_in_part(T_table_part)  # height gained per metre moved back along -z
+        slide = np.zeros(len(T))
+        low = np.flatnonzero((lowest < -self.table_tolerance) & (rise > FROM_BELOW_TOL))
+        need = -lowest[low] / rise[low]
+        low, need = low[need <= self.gripper.tip_slide], need[need <= self.gripper.tip_slide]
+        slide[low] = need
+        T[low, :3, 3] -= need[:, None] * z[low]
+        return approach, theta, T, slide
+
+    def _box_centres(self, T: np.ndarray, widths: np.ndarray) -> np.ndarray:
+        """(n, 3, 3) centres of the swept boxes (part frame) of poses T (n, 4, 4) with the jaws
+        at ``min(width + clearance, max_opening)``."""
+        openings = np.minimum(widths + self.clearance, self.gripper.max_opening)
+        centres_g = self._centres[None] + openings[:, None, None] * _OPENING_SHIFT[None]
+        return np.einsum("nij,nkj->nki", T[:, :3, :3], centres_g) + T[:, None, :3, 3]
+
+    def _lowest(self, R: np.ndarray, centres: np.ndarray, T_table_part: np.ndarray) -> np.ndarray:
+        """(n,) height (m) of the lowest corner of the swept, grown boxes above the table
+        plane, in closed form: per box, centre z - sum_j |R_table_box[2, j]| h_j.
+
+        R : (n, 3, 3) gripper rotations; centres : (n, 3, 3) box centres (part frame)."""
+        up = T_table_part[2, :3]
+        box_z = centres @ up + T_table_part[2, 3]
+        return (box_z - np.abs(np.einsum("i,nij->nj", up, R)) @ self._half.T).min(axis=1)
 
     def _edges_cross(self, R: np.ndarray, centres: np.ndarray, near: np.ndarray) -> np.ndarray:
         """(n,) bool: an edge of a flagged box crosses the mesh surface (Embree rays).

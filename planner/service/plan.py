@@ -71,7 +71,6 @@ from planner.service.collision import (
     FLAG_NAMES,
     CollisionChecker,
 )
-from planner.service.gripper_pose import approach_for_pose, gripper_frames
 from planner.service.rays import RayScene
 from planner.service.robustness import (
     OBJECT_NOISE,
@@ -322,10 +321,10 @@ def _touches_public_only(closing, roles: np.ndarray, axes: np.ndarray) -> np.nda
 def _collisions(pose, candidates: _Candidates, checker: CollisionChecker, block: int):
     """Collision result of one pose for candidate block ``block``."""
     span = slice(block * BLOCK, (block + 1) * BLOCK)
-    axes = candidates.axes[span]
-    approach, _ = approach_for_pose(axes, pose.T_table_part)
-    frames = gripper_frames(candidates.centers[span], axes, approach)
-    return checker.check(frames, candidates.widths[span], pose.T_table_part)
+    widths = candidates.widths[span]
+    _, _, frames, _ = checker.grasp_frames(candidates.centers[span], candidates.axes[span],
+                                           widths, pose.T_table_part)
+    return checker.check(frames, widths, pose.T_table_part)
 
 
 def _plan_pose(pose, candidates: _Candidates, cache: _Robustness,
@@ -386,8 +385,8 @@ def _grasp_records(pose, chosen: np.ndarray, contacts: np.ndarray, normals: np.n
     order = np.argsort(-cache.score[chosen], kind="stable")
     index = chosen[order]
     centers, axes, widths = candidates.centers[index], candidates.axes[index], candidates.widths[index]
-    approach, theta = approach_for_pose(axes, pose.T_table_part)
-    frames = gripper_frames(centers, axes, approach)
+    approach, theta, frames, slide = cache.checker.grasp_frames(centers, axes, widths,
+                                                                pose.T_table_part)
     return [
         {
             "id": rank,
@@ -398,6 +397,7 @@ def _grasp_records(pose, chosen: np.ndarray, contacts: np.ndarray, normals: np.n
             "approach": approach[rank],
             "theta": theta[rank],
             "T_part_gripper": frames[rank],
+            "slide": slide[rank],
             "contacts": contacts[k],
             "normals": normals[k],
             "p_f": cache.p_f[i],

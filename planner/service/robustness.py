@@ -43,13 +43,17 @@ sample in this order (the model of the physics check's execution noise,
   mass, and ``t_o = sigma_object_translation * (z[7] e_x + z[8] e_y)`` with ``e_x, e_y`` the
   table's x and y axes, all in the part frame (rows of ``T_table_part``);
 * gripper, as in P_F: the whole frame ``R`` turned by ``exp(skew(sigma_gripper_rotation *
-  z[1:4]))`` about the grasp centre, the centre moved by ``sigma_gripper_translation * z[4:7]``;
+  z[1:4]))`` about the frame origin (the grasp centre, or for a grasp slid along the pads the
+  point ``slide`` behind it, as the simulator turns ``T_part_gripper``), the origin moved by
+  ``sigma_gripper_translation * z[4:7]``;
 * friction: ``mu' = max(mu + sigma_mu * z[9], 0)``.
 
 The robot holds the gripper where the plan put it while the part sits moved, so in the moved
-part's frame the gripper is ``R' = Rz(-psi) exp(skew(xi_g)) R`` at ``c' = Rz(-psi) (c + t_g -
-t_o)`` (``Rz`` about ``n``); the table plane is the same plane in that frame (the object noise
-keeps heights). A sample succeeds when the jaws close along ``u' = R' e_y`` from ``c'`` in
+part's frame the gripper is ``R' = Rz(-psi) exp(skew(xi_g)) R`` at ``o' = Rz(-psi) (o + t_g -
+t_o)`` (``Rz`` about ``n``, ``o`` the nominal frame origin); the table plane is the same plane
+in that frame (the object noise keeps heights). The jaws close on the gripper's contact line,
+``slide`` ahead of the origin: ``c' = o' + slide R' e_z`` (``c' = o'`` for an unslid grasp).
+A sample succeeds when the jaws close along ``u' = R' e_y`` from ``c'`` in
 force closure on public surface (the P_F test above, at ``mu'``) AND the gripper at ``(R',
 c')``, at the nominal jaw opening, passes :meth:`CollisionChecker.check
 <planner.service.collision.CollisionChecker.check>` for the pose: approach from above, swept
@@ -79,7 +83,6 @@ import numpy as np
 
 from planner.errors import PpgpError
 from planner.roles import ROLE_PUBLIC
-from planner.service.gripper_pose import approach_for_pose, gripper_frames
 from planner.service.rays import RayScene
 from planner.validate import check_int, check_real
 
@@ -344,8 +347,10 @@ def probability_success(scene: RayScene, roles: np.ndarray, checker, centers: np
         gripper, back-off, jaw clearance and margin are the ones tested)
     centers : (n, 3) float, metres; axes : (n, 3) float, unit (contact 1 to contact 2);
     widths : (n,) float, metres, the grasp widths (the jaws open to the checker's opening)
-    T_table_part : (4, 4) float, the stable pose; the nominal approach is the planner's
-        (:func:`planner.service.gripper_pose.approach_for_pose`)
+    T_table_part : (4, 4) float, the stable pose; the nominal gripper poses are the
+        planner's (:meth:`CollisionChecker.grasp_frames
+        <planner.service.collision.CollisionChecker.grasp_frames>`, slid along the pads where
+        the table needs it)
     params : RobustnessParams; rng : numpy Generator, advanced by 10 * samples * n float64
         standard normals, grasp-major (grasp i gets the same numbers whatever ``only`` is)
     only : optional (n,) bool, evaluate only these grasps (the others get NaN)
@@ -366,8 +371,10 @@ def probability_success(scene: RayScene, roles: np.ndarray, checker, centers: np
     public = _public(scene, roles)
     s = params.samples
     batch = max(1, PS_BATCH_COLUMNS // s)
-    # the nominal frames exactly as the planner builds them (from the axes as given)
-    frames = gripper_frames(centers, given_axes, approach_for_pose(given_axes, T_table_part)[0])
+    # the nominal frames exactly as the planner builds them (from the axes as given), slid
+    # along the pads where the table needs it: the jaws close on the line ``slide`` ahead of
+    # the frame origin along the approach (the contacts' line of the nominal grasp)
+    _, _, frames, slide = checker.grasp_frames(centers, given_axes, widths, T_table_part)
     table_x, table_y, up = (T_table_part[i, :3, None] for i in range(3))
     sigma_o, sigma_g = params.sigma_object_rotation, params.sigma_gripper_rotation
     sigma_ot, sigma_gt = params.sigma_object_translation, params.sigma_gripper_translation
@@ -379,17 +386,21 @@ def probability_success(scene: RayScene, roles: np.ndarray, checker, centers: np
         if len(rows) == 0:
             continue
         z = np.ascontiguousarray(z[rows - start].transpose(1, 0, 2)).reshape(NOISE_PER_SAMPLE, -1)
-        y, w, c = (np.repeat(v.T, s, axis=1) for v in
-                   (frames[rows, :3, 1], frames[rows, :3, 2], centers[rows]))
+        y, w, o = (np.repeat(v.T, s, axis=1) for v in
+                   (frames[rows, :3, 1], frames[rows, :3, 2], frames[rows, :3, 3]))
         y, w = _rotate(sigma_g * z[1:4], (y, w))
-        c = c + sigma_gt * z[4:7] - sigma_ot * (table_x * z[7] + table_y * z[8])
-        y, w, c = _rotate(-sigma_o * z[0] * up, (y, w, c))
+        o = o + sigma_gt * z[4:7] - sigma_ot * (table_x * z[7] + table_y * z[8])
+        y, w, o = _rotate(-sigma_o * z[0] * up, (y, w, o))
+        c = o.copy()  # the line the jaws close on: the origin, or ahead of it when slid
+        slides = np.repeat(slide[rows], s)
+        slid = np.flatnonzero(slides > 0)
+        c[:, slid] += slides[slid] * w[:, slid]
         mu = np.maximum(params.mu + params.sigma_mu * z[9], 0.0)
         closed = _successes(scene, public, c, y, mu, max_opening)
         tried = np.flatnonzero(closed)
         T = np.zeros((len(tried), 4, 4))
         T[:, :3, 0] = np.cross(y[:, tried].T, w[:, tried].T)
-        T[:, :3, 1], T[:, :3, 2], T[:, :3, 3] = y[:, tried].T, w[:, tried].T, c[:, tried].T
+        T[:, :3, 1], T[:, :3, 2], T[:, :3, 3] = y[:, tried].T, w[:, tried].T, o[:, tried].T
         T[:, 3, 3] = 1.0
         success = np.zeros_like(closed)
         success[tried] = checker.check(T, np.repeat(widths[rows], s)[tried], T_table_part).free
