@@ -7,7 +7,9 @@ uses this one frame, written ``G``; a grasp's gripper pose is ``T_part_gripper``
 G coordinates to part coordinates).
 
 - Origin: the grasp centre, the midpoint between the two finger pads. It sits
-  ``grasp_depth`` metres behind the fingertips.
+  ``grasp_depth`` metres behind the fingertips, in the middle of the pads (``pad_length``
+  along z). A grasp whose contacts sit nearer the fingertips (the planner's ``slide``, at
+  most ``pad_length / 2``) has them on the line ``z = slide`` of this frame.
 - +y: the closing axis, from contact 1 to contact 2. Finger 1 is on the -y side, finger 2 on
   the +y side; at opening ``w`` their inner (gripping) faces are the planes y = -w/2 and
   y = +w/2.

@@ -112,6 +112,10 @@ def test_a_user_file_with_the_preset_format_loads(tmp_path):
         ({"palm_size": [0.06, 0.2]}, ["palm_size", "3 extents"]),
         ({"palm_size": [0.06, -0.2, 0.05]}, ["palm_size[1]", "positive"]),
         ({"grasp_depth": 0.06}, ["grasp_depth", "finger_length"]),
+        ({"pad_length": 0.02}, ["pad_length", "fingertips", "2 * grasp_depth"]),
+        ({"grasp_depth": 0.05, "pad_length": 0.02}, ["pad_length", "finger roots"]),
+        ({"pad_length": -0.01}, ["pad_length", "positive"]),
+        ({"pad_length": False}, ["pad_length", "number"]),
         ({"max_opening": 0.2}, ["palm_size[1]", "max_opening"]),
         ({"name": "my hand"}, ["name", "letters"]),
         ({"name": ""}, ["name"]),
@@ -125,6 +129,14 @@ def test_invalid_parameters_raise_one_line_messages_naming_the_parameter(change,
     assert "\n" not in message
     for word in words:
         assert word in message
+
+
+def test_a_file_without_pad_length_keeps_the_contacts_at_the_grasp_depth():
+    data = franka_dict()
+    del data["pad_length"]
+    gripper = ParallelJawGripper.from_dict(data)
+    assert gripper.pad_length == 0.0 and gripper.tip_slide == 0.0
+    assert load_gripper("franka_hand").tip_slide == pytest.approx(0.009)  # up to the tips
 
 
 def test_missing_unknown_and_format_keys_are_refused():

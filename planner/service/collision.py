@@ -27,7 +27,10 @@ What is checked
   box holds the ball of radius ``margin`` around every point of the box). The planner's
   ``clearance_margin`` (:class:`planner.service.plan.PlanParams`) is this ``margin``.
 - Table: the lowest corner of each swept box, in closed form, must not be below the table
-  plane z = 0 by more than ``table_tolerance`` (default 1 micrometre).
+  plane z = 0 by more than ``table_tolerance`` (default 1 micrometre). The planner's poses
+  come from :meth:`CollisionChecker.grasp_frames`, which first slides a gripper that would
+  fail this test back along its approach, by at most ``gripper.tip_slide``, so that its
+  contacts sit nearer the fingertips and its lowest corner is on the table plane.
 - Inside: mesh-box collision only finds surfaces crossing the box, so a box wholly inside the
   solid is found by testing its centre for containment. A box whose centre is inside the
   solid collides either way, so this vectorised test runs before fcl and spares it queries.

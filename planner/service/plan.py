@@ -14,7 +14,9 @@ Steps (paper Algorithm 1; module names in brackets):
    the same, and P_F, which does not depend on the pose, is then computed once per candidate).
 3. For each stable pose with probability >= ``min_prob``, walk the shuffled candidates in fixed
    blocks of ``BLOCK`` grasps, cheapest test first: choose the approach most aligned with the
-   downward table normal and check the gripper against the table, the inside of the solid and
+   downward table normal, slide the gripper back along the pads where its fingertips would
+   meet the table (:meth:`CollisionChecker.grasp_frames`, recorded as the grasp's ``slide``),
+   and check the gripper against the table, the inside of the solid and
    the masked mesh along the approach, every gripper box grown by ``clearance_margin``
    [gripper_pose, collision]; the metric by Monte Carlo for the collision-free candidates
    [robustness]: P_F (``metric = "pf"``, the paper's) or P_S (``"ps"``: force closure and a
@@ -513,6 +515,7 @@ class Plan:
         """Per planned stable pose: ``pose_id``, ``probability``, ``T_table_part`` (4 x 4),
         ``counts`` and ``grasps`` (ranked by the plan's metric; each with ``center``,
         ``axis``, ``width`` (m), ``approach``, ``theta`` (rad), ``T_part_gripper`` (4 x 4),
+        ``slide`` (m, how far the gripper sits back from the grasp depth to clear the table),
         ``contacts`` and ``normals`` (2 x 3), ``p_f`` and ``p_s`` (null for metric pf))."""
         return self.document["poses"]
 
