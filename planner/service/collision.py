@@ -75,9 +75,11 @@ DEFAULT_CLEARANCE = 0.01
 DEFAULT_MARGIN = 0.0
 """How far (m) the grown gripper boxes keep the approach from the masked surface and the
 table in planning (``--clearance-margin``). The physics body's convex pieces bulge 0.4-2.4 mm
-past the true surface, which argues for about 2 mm; but any margin on the table empties the
-top pose of parts whose fingertips pass at the table (built-in flange: 150 grasps at 0, none at
-0.5 mm), so the default stays 0 until grasps may slide along the pads (docs/method.md)."""
+past the true surface, which argues for about 2 mm. Grasps slide along the pads to keep the
+margin from the table (:meth:`CollisionChecker.grasp_frames`), but the margin beside the part
+still costs whole parts at 2 mm: ariac_gear (78.4 mm across its teeth, 0.8 mm of standoff
+per side in franka's 80 mm stroke) and the most probable pose of tm_octagonal_pocket_bracket
+(bbox, hull) get none, so the default stays 0 (docs/method.md)."""
 
 DEFAULT_TABLE_TOLERANCE = 1e-6
 """How far below the table plane a gripper corner may be before it collides (m)."""
