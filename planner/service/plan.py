@@ -14,7 +14,9 @@ Steps (paper Algorithm 1; module names in brackets):
    the same, and P_F, which does not depend on the pose, is then computed once per candidate).
 3. For each stable pose with probability >= ``min_prob``, walk the shuffled candidates in fixed
    blocks of ``BLOCK`` grasps, cheapest test first: choose the approach most aligned with the
-   downward table normal and check the gripper against the table, the inside of the solid and
+   downward table normal, slide the gripper back along the pads where its fingertips would
+   meet the table (:meth:`CollisionChecker.grasp_frames`, recorded as the grasp's ``slide``),
+   and check the gripper against the table, the inside of the solid and
    the masked mesh along the approach, every gripper box grown by ``clearance_margin``
    [gripper_pose, collision]; the metric by Monte Carlo for the collision-free candidates
    [robustness]: P_F (``metric = "pf"``, the paper's) or P_S (``"ps"``: force closure and a
@@ -71,7 +73,6 @@ from planner.service.collision import (
     FLAG_NAMES,
     CollisionChecker,
 )
-from planner.service.gripper_pose import approach_for_pose, gripper_frames
 from planner.service.rays import RayScene
 from planner.service.robustness import (
     OBJECT_NOISE,
@@ -325,10 +326,10 @@ def _touches_public_only(closing, roles: np.ndarray, axes: np.ndarray) -> np.nda
 def _collisions(pose, candidates: _Candidates, checker: CollisionChecker, block: int):
     """Collision result of one pose for candidate block ``block``."""
     span = slice(block * BLOCK, (block + 1) * BLOCK)
-    axes = candidates.axes[span]
-    approach, _ = approach_for_pose(axes, pose.T_table_part)
-    frames = gripper_frames(candidates.centers[span], axes, approach)
-    return checker.check(frames, candidates.widths[span], pose.T_table_part)
+    widths = candidates.widths[span]
+    _, _, frames, _ = checker.grasp_frames(candidates.centers[span], candidates.axes[span],
+                                           widths, pose.T_table_part)
+    return checker.check(frames, widths, pose.T_table_part)
 
 
 def _plan_pose(pose, candidates: _Candidates, cache: _Robustness,
@@ -389,8 +390,8 @@ def _grasp_records(pose, chosen: np.ndarray, contacts: np.ndarray, normals: np.n
     order = np.argsort(-cache.score[chosen], kind="stable")
     index = chosen[order]
     centers, axes, widths = candidates.centers[index], candidates.axes[index], candidates.widths[index]
-    approach, theta = approach_for_pose(axes, pose.T_table_part)
-    frames = gripper_frames(centers, axes, approach)
+    approach, theta, frames, slide = cache.checker.grasp_frames(centers, axes, widths,
+                                                                pose.T_table_part)
     return [
         {
             "id": rank,
@@ -401,6 +402,7 @@ def _grasp_records(pose, chosen: np.ndarray, contacts: np.ndarray, normals: np.n
             "approach": approach[rank],
             "theta": theta[rank],
             "T_part_gripper": frames[rank],
+            "slide": slide[rank],
             "contacts": contacts[k],
             "normals": normals[k],
             "p_f": cache.p_f[i],
@@ -516,6 +518,7 @@ class Plan:
         """Per planned stable pose: ``pose_id``, ``probability``, ``T_table_part`` (4 x 4),
         ``counts`` and ``grasps`` (ranked by the plan's metric; each with ``center``,
         ``axis``, ``width`` (m), ``approach``, ``theta`` (rad), ``T_part_gripper`` (4 x 4),
+        ``slide`` (m, how far the gripper sits back from the grasp depth to clear the table),
         ``contacts`` and ``normals`` (2 x 3), ``p_f`` and ``p_s`` (null for metric pf))."""
         return self.document["poses"]
 
