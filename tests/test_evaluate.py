@@ -145,7 +145,7 @@ def test_the_calibration_set_covers_every_p_f_bin_under_noise(campaign):
         assert comparators["scores"]["p_f"][key] == pooled[key]
     for name, score in comparators["scores"].items():
         assert ("ceiling" in score["auc"]) == (name in ("p_f", "p_s"))
-    assert all(0 <= float(r["p_s"]) <= 1 and r["force_closure"] in ("0.0", "1.0")
+    assert all(0 <= float(r["p_s"]) <= 1 and float(r["force_closure"]) in (0.0, 1.0)
                and float(r["epsilon"]) >= 0 for r in rates)
     assert "## Comparators" in text and (campaign["report"] / "comparators.csv").is_file()
 
