@@ -61,4 +61,11 @@ def test_readme_api_snippet_runs(tmp_path, coacd_cache):
     assert out.returncode == 0, out.stderr[-2000:]
     for name in ("part.ppgp", "grasps.json", "trials.jsonl"):
         assert (tmp_path / name).stat().st_size > 0, name
-    assert "'trials': 5" in out.stdout, out.stdout  # the summary of the five trials it ran
+    # the summary of the trials it ran: the top 5 grasps of each pose that has grasps
+    import json
+
+    plan = json.loads((tmp_path / "grasps.json").read_text())
+    trials = sum(min(5, len(pose["grasps"])) for pose in plan["poses"])
+    rows = (tmp_path / "trials.jsonl").read_text().splitlines()
+    assert trials >= 5 and len(rows) == trials
+    assert f"'trials': {trials}," in out.stdout, out.stdout
