@@ -467,6 +467,16 @@ def _statistic(value: float, boot: np.ndarray, ceiling: np.ndarray | None, level
     return out
 
 
+def _check_run(level: float, **counts) -> None:
+    """ValueError unless ``level`` is in (0, 1) and every count (resamples, draws) is an
+    integer >= 1."""
+    for name, count in counts.items():
+        if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or count < 1:
+            raise ValueError(f"{name} must be a positive integer, got {count!r}")
+    if not 0 < level < 1:
+        raise ValueError(f"level must be in (0, 1), got {level!r}")
+
+
 def calibration_report(score, outcome, part, grasp, rng: np.random.Generator, *,
                        probability: bool = True, resamples: int = RESAMPLES, draws: int = DRAWS,
                        bins=BINS, level: float = LEVEL) -> dict:
@@ -494,11 +504,7 @@ def calibration_report(score, outcome, part, grasp, rng: np.random.Generator, *,
 
     ``brier_*``, ``ceiling`` and ``reliability`` only when ``probability``.
     """
-    for name, count in (("resamples", resamples), ("draws", draws)):
-        if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or count < 1:
-            raise ValueError(f"{name} must be a positive integer, got {count!r}")
-    if not 0 < level < 1:
-        raise ValueError(f"level must be in (0, 1), got {level!r}")
+    _check_run(level, resamples=resamples, draws=draws)
     if probability:
         _scores_labels(score, outcome)
     keys = ["auc", "auc_within_part", "spearman"]
@@ -554,9 +560,7 @@ def paired_auc_difference(score_a, score_b, outcome, part, grasp, rng: np.random
     Returns ``{"trials", "auc", "auc_within_part": {"value", "lo", "hi"}, "per_part":
     [{"part", "auc": {...}}]}``, None values where either AUC is undefined.
     """
-    if isinstance(resamples, bool) or not isinstance(resamples, (int, np.integer)) \
-            or resamples < 1:
-        raise ValueError(f"resamples must be a positive integer, got {resamples!r}")
+    _check_run(level, resamples=resamples)
     y = _labels(outcome, len(_finite(score_a)))
     if len(_finite(score_b)) != len(y):
         raise ValueError(f"{len(y)} trials of the first score but {len(_finite(score_b))} of "
