@@ -2,7 +2,7 @@
 
 Run by hand: ``OMP_NUM_THREADS=1 python benchmarks/bench_trials.py [--parts SPEC ...]
 [--grasps 40] [--cache DIR] [--threshold 0.05] [--shake] [--iterations 50] [--tug-k 2]
-[--noise none|plan] [--noise-scale S] [--repeats K] [--spread]``.
+[--noise none|plan] [--noise-scale S] [--repeats K] [--spread] [--density KG_M3]``.
 
 For each part (default: a 40 x 40 x 80 mm box, the default built-in part and four shared
 parts, three of them with many coacd pieces) it
@@ -46,7 +46,7 @@ from planner.owner.part import load_part
 from planner.owner.stable_poses import part_stable_poses
 from planner.owner.upload import build_package
 from planner.service.plan import PlanParams, plan_grasps
-from sim.body import DEFAULT_MU, DEFAULT_THRESHOLD, DEFAULT_TUG_K, prepare_part_body
+from sim.body import DEFAULT_DENSITY, DEFAULT_MU, DEFAULT_THRESHOLD, DEFAULT_TUG_K, prepare_part_body
 from sim.evaluation.calibration import roc_auc
 from sim.perturbation import NOISE_MODES, noise_settings
 from sim.simulate import trial_seed
@@ -80,6 +80,8 @@ def main() -> None:
     parser.add_argument("--noise", choices=NOISE_MODES, default="none")
     parser.add_argument("--noise-scale", type=float, default=None)
     parser.add_argument("--repeats", type=int, default=1, help="trials per grasp")
+    parser.add_argument("--density", type=float, default=DEFAULT_DENSITY,
+                        help="kg/m^3 of every part body (7850 for steel)")
     parser.add_argument("--spread", action="store_true",
                         help="grasps spread over P_F of a tau-0 plan of the top pose")
     args = parser.parse_args()
@@ -106,10 +108,10 @@ def _bench(spec: str, scratch: Path, cache: Path, gripper, settings: TrialSettin
     grasps, threshold = args.grasps, args.threshold
     part = load_part(_box(scratch) if spec == "box" else spec)
     t0, c0 = time.perf_counter(), time.process_time()
-    body = prepare_part_body(part, cache_dir=cache, threshold=threshold)
+    body = prepare_part_body(part, cache_dir=cache, threshold=threshold, density=args.density)
     first, first_cpu = time.perf_counter() - t0, time.process_time() - c0
     t0 = time.perf_counter()
-    body = prepare_part_body(part, cache_dir=cache, threshold=threshold)
+    body = prepare_part_body(part, cache_dir=cache, threshold=threshold, density=args.density)
     cached = time.perf_counter() - t0
     poses = part_stable_poses(part)
     masked = mask_part(part, np.zeros(len(part.mesh.faces), dtype=bool), "delete")

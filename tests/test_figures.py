@@ -135,6 +135,19 @@ def test_figure7_grasps_coloured_by_p_f(flange, tmp_path):
     assert _near(left, low) > 50 and _near(left, high) == 0
 
 
+def test_figure7_of_a_plan_without_grasps_shows_the_mesh_alone(flange, tmp_path):
+    """A masked plan with no grasps (e.g. every candidate within the clearance margin of the
+    table): the right panel is the mesh, no segment in any P_F colour."""
+    mesh, blue = flange
+    high = plt.get_cmap(P_F_CMAP)(1.0)
+    none = _view(mesh, blue, 1.0, k=0)
+    grasp_views_png(_view(mesh, blue, 1.0), none, tmp_path / "none.png", dpi=72)
+    image = _image(tmp_path / "none.png")
+    right = image[:, int(0.45 * image.shape[1]): int(0.9 * image.shape[1])]
+    assert _near(_left_panel(image), high) > 50 and _near(right, high) == 0
+    assert _blue(right) > 30
+
+
 def test_grasp_view_from_grasps_and_transformed(flange):
     mesh, blue = flange
     grasps = [{"center": [0.0, 0.01, 0.02], "axis": [0.0, 0.0, 1.0], "width": 0.03, "p_f": 0.9}]

@@ -117,6 +117,11 @@ def test_grid_points_change_what_they_claim_on_the_same_trials(tiny):
         assert point["delta"]["lift_rate"] == pytest.approx(
             lifted / len(rows) - s["baseline"]["lift_rate"]["value"])
         assert set(point["methods"]) == set(METHODS)
+        # the comparators score the same grasps against the point's own trials
+        scored = point["comparators"]["pooled"]
+        assert scored["trials"] == len(rows) - point["sim_errors"]
+        assert scored["successes"] == lifted
+        assert scored["scores"]["p_f"]["auc"] == point["auc"]
     assert s["points"][0]["auc"]["value"] is None  # one class only: undefined, not 0.5
 
 
@@ -160,9 +165,13 @@ def test_a_rerun_resumes_every_study_log_to_the_same_bytes(tiny):
     report = tiny["report"]
     for name in ("sensitivity.csv", "convergence.csv"):
         assert (report / name).is_file()
+    executions = {line.split(",")[0] for line in
+                  (report / "comparators.csv").read_text().splitlines()[1:]}
+    assert executions == {"campaign", "grip_force=0.01", "mu=0.8", "noise_scale=0"}
     summary = (report / "summary.md").read_text()
     assert "## Sensitivity" in summary and "## Convergence" in summary
     assert "grip force 0.01x (0.7 N)" in summary
+    assert "The same grasps against the trials at friction mu 0.8" in summary
     assert "0 of" in tiny["first"].stderr  # the command's own summary line of a variant
 
 

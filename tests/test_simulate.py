@@ -386,6 +386,11 @@ def test_plan_noise_reaches_the_physics_and_the_rows(grasps_file, fake, tmp_path
     assert _simulate(grasps_file, none, "--max-grasps", "1", "--gripper-sigma-t", "0.001"
                      ).exit_code == 0
     assert read_rows(none)[0]["settings_seen"] == [2.0, 0.5, 0.001, 0.0, 0.0, 0.0, 0.0]
+    slippery = tmp_path / "slippery.jsonl"
+    assert _simulate(grasps_file, slippery, "--max-grasps", "1", "--mu", "0.8",
+                     "--grip-force", "20").exit_code == 0
+    row = read_rows(slippery)[0]
+    assert row["settings_seen"][1] == 0.8 and row["grip_force"] == 20.0
     base = ["--max-grasps", "1", "--noise", "plan", "--mu-sigma", "0.02"]
     assert "6 of 6 trials already recorded" in _simulate(
         grasps_file, out, *base, "--noise-scale", "0.5", "--tug-k", "0").stderr
@@ -399,7 +404,8 @@ def test_plan_noise_reaches_the_physics_and_the_rows(grasps_file, fake, tmp_path
     (["--repeats", "0"], "--repeats"), (["--noise", "plan", "--noise-scale", "-1"], "--noise-scale"),
     (["--noise-scale", "0.5"], "--noise plan"), (["--gripper-sigma-t", "-0.001"], "--gripper-sigma-t"),
     (["--mu-sigma", "nan"], "--mu-sigma"), (["--tug-k", "-1"], "--tug-k"),
-    (["--noise", "sometimes"], "--noise")])
+    (["--noise", "sometimes"], "--noise"), (["--mu", "0"], "--mu"),
+    (["--grip-force", "-5"], "--grip-force"), (["--grip-force", "1e9"], "--grip-force")])
 def test_bad_noise_options_are_one_line_errors_and_write_nothing(grasps_file, fake, tmp_path,
                                                                  options, named):
     out = tmp_path / "t.jsonl"

@@ -54,6 +54,11 @@ from sim.simulate import (
               help="Part rotation sigma about the table normal (rad), replacing the mode's.")
 @click.option("--mu-sigma", type=float, default=None,
               help="Friction coefficient sigma, replacing the mode's.")
+@click.option("--mu", type=float, default=None,
+              help="The part's mean friction coefficient, replacing the plan's (its sigma "
+                   "still drawn about it under --noise plan).")
+@click.option("--grip-force", type=float, default=None, metavar="N",
+              help="Grip force per finger (N), replacing the gripper's max_grip_force.")
 @click.option("--repeats", type=int, default=1, show_default=True, metavar="K",
               help="Trials per grasp, each with its own seed and perturbation.")
 @click.option("--tug-k", type=float, default=DEFAULT_TUG_K, show_default=True, metavar="K",
@@ -63,8 +68,8 @@ from sim.simulate import (
               help="Trial log (JSON Lines, format ppgp.trial/1); an existing one is resumed.")
 def simulate_command(part, units, max_faces, grasps_path, max_grasps, shake, workers, seed,
                      cache_dir, density, coacd_threshold, noise, noise_scale, gripper_sigma_t,
-                     gripper_sigma_r, object_sigma_t, object_sigma_r, mu_sigma, repeats, tug_k,
-                     output):
+                     gripper_sigma_r, object_sigma_t, object_sigma_r, mu_sigma, mu, grip_force,
+                     repeats, tug_k, output):
     """Try the planned grasps of GRASPS.json on the TRUE PART, one physics trial per grasp.
 
     In each trial the true part rests in the planned stable pose and the gripper the plan was
@@ -86,7 +91,7 @@ def simulate_command(part, units, max_faces, grasps_path, max_grasps, shake, wor
                            workers=workers, seed=seed, cache_dir=cache_dir, density=density,
                            progress=progress, say=say, coacd_threshold=coacd_threshold,
                            noise=noise, noise_scale=noise_scale, sigmas=sigmas,
-                           repeats=repeats, tug_k=tug_k)
+                           repeats=repeats, tug_k=tug_k, mu=mu, grip_force=grip_force)
         except WorkerCrashed as err:
             raise click.ClickException(
                 f"{err}; the trials finished so far are safe in {output}: rerun the same "

@@ -270,9 +270,10 @@ def grasp_views_png(left: GraspView, right: GraspView, path: str | os.PathLike,
         ax.add_collection3d(Poly3DCollection(triangles, facecolors=colours, edgecolors=colours,
                                              linewidths=0.3, zorder=1))
         order = np.argsort(view.p_f, kind="stable")
-        ax.add_collection3d(Line3DCollection(view.segments()[order], colors=cmap(norm(view.p_f[order])),
-                                             linewidths=2.5, zorder=2,
-                                             path_effects=[_OUTLINE, patheffects.Normal()]))
+        if len(order):  # a plan without grasps shows its mesh only
+            ax.add_collection3d(Line3DCollection(
+                view.segments()[order], colors=cmap(norm(view.p_f[order])), linewidths=2.5,
+                zorder=2, path_effects=[_OUTLINE, patheffects.Normal()]))
         for setter, c in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), centre):
             setter(c - half, c + half)
         ax.set_box_aspect((1, 1, 1), zoom=ZOOM)

@@ -9,9 +9,10 @@
 - ``calibration.csv``: the reliability bins (of the calibration set, else of the Table I
   trials), with their Wilson intervals (``calibration_grasps.csv``, the set's per-grasp rates,
   is written by the evaluation, and linked when present)
-- ``comparators.csv``: per method group and score (nominal force closure, epsilon, P_F,
-  P_S, and the paired gain P_S - P_F), the AUCs with intervals and ceilings, and per part,
-  when metrics.json has ``calibration.comparators``
+- ``comparators.csv``: per execution (the campaign's, then each sensitivity point's), method
+  group and score (nominal force closure, epsilon, P_F, P_S, and the paired gain P_S - P_F),
+  the AUCs with intervals and ceilings, and per part, when metrics.json has
+  ``calibration.comparators``
 - ``sensitivity.csv``, ``convergence.csv``: per grid point and per convergence variant,
   when metrics.json has them (``ppgp evaluate --sensitivity``, ``--convergence``)
 - ``timings.csv``: seconds per part, method and stage, only when timings are given
@@ -374,19 +375,19 @@ SCORE_NAMES = {"force_closure": "nominal force closure", "epsilon": "Ferrari-Can
 """How the report names the comparator scores (metrics.json ``calibration.comparators``)."""
 
 
-def _comparators_csv(comparators: dict) -> str:
-    """One row per group (``all`` methods, then each method) and score, and one per group for
-    the paired gain ``p_s - p_f``: each AUC statistic's value, lo, hi and ceiling mean (empty
-    for scores that are not probabilities), then the AUC of each part."""
-    groups = [("all", comparators["pooled"]), *comparators["methods"].items()]
+def _comparators_csv(comparators: dict, points: list[tuple[str, dict]]) -> str:
+    """One row per execution (``campaign``, then each sensitivity point as ``variable=value``,
+    ``points`` its comparators), method group (``all`` methods, then each method) and score,
+    and one per group for the paired gain ``p_s - p_f``: each AUC statistic's value, lo, hi and
+    ceiling mean (empty for scores that are not probabilities), then the AUC of each part."""
     parts = [p["part"] for p in comparators["pooled"]["scores"]["p_f"]["per_part"]]
-    header = ["methods", "score", "trials"]
+    header = ["execution", "methods", "score", "trials"]
     for key in ("auc", "auc_within_part", "spearman"):
         header += [key, f"{key}_lo", f"{key}_hi", f"{key}_ceiling"]
     header += [f"auc_{part}" for part in parts]
 
-    def row(name, score, trials, stats, per_part):
-        out = [name, score, trials]
+    def row(execution, name, score, trials, stats, per_part):
+        out = [execution, name, score, trials]
         for key in ("auc", "auc_within_part", "spearman"):
             s = stats.get(key) or {}
             out += [s.get("value"), s.get("lo"), s.get("hi"), (s.get("ceiling") or {}).get("mean")]
@@ -394,15 +395,22 @@ def _comparators_csv(comparators: dict) -> str:
         return out + [auc.get(part) for part in parts]
 
     rows = []
-    for name, g in groups:
-        rows += [row(name, score, g["trials"], r, r["per_part"])
-                 for score, r in g["scores"].items()]
-        rows.append(row(name, "p_s - p_f", g["trials"], g["ps_minus_pf"],
-                        g["ps_minus_pf"]["per_part"]))
+    for execution, c in [("campaign", comparators), *points]:
+        for name, g in [("all", c["pooled"]), *c["methods"].items()]:
+            rows += [row(execution, name, score, g["trials"], r, r["per_part"])
+                     for score, r in g["scores"].items()]
+            rows.append(row(execution, name, "p_s - p_f", g["trials"], g["ps_minus_pf"],
+                            g["ps_minus_pf"]["per_part"]))
     return _csv_text(header, rows)
 
 
-def _comparators_section(comparators: dict) -> list[_Block]:
+def _sensitivity_comparators(sensitivity: dict | None) -> list[tuple[str, dict]]:
+    """(``variable=value``, comparators) of each sensitivity point that has them."""
+    return [(f"{p['variable']}={p['value']:g}", p["comparators"])
+            for p in (sensitivity or {}).get("points", []) if p.get("comparators")]
+
+
+def _comparators_section(comparators: dict, sensitivity: dict | None) -> list[_Block]:
     pooled = comparators["pooled"]
     groups = [("all methods", pooled)] + [(method_name(m), g)
                                           for m, g in comparators["methods"].items()]
@@ -420,16 +428,31 @@ def _comparators_section(comparators: dict) -> list[_Block]:
                        for score, r in pooled["scores"].items()]
                       + [["P_S - P_F", *(_with_ceiling(p["auc"])
                                          for p in pooled["ps_minus_pf"]["per_part"])]])
-    return ["Each score of the calibration set's grasps against the same trials: nominal force "
-            "closure (1 or 0 at the planned contacts, the plan's mu), the Ferrari-Canny epsilon "
-            "(soft fingers, friction cones of 8 edges, torque over the package's largest "
-            "radius from the centre of mass), the plan's P_F and P_S (the plan's own, or "
-            "computed on the package under the plan's noise for a P_F plan). Intervals 95 % "
-            "from the same cluster-bootstrap resamples for every score; a ceiling (P_F and "
-            "P_S only) is what a perfect predictor would reach on the same set.", table,
-            "The paired gain of P_S over P_F (the AUC difference on each of the same "
-            "resamples):", gains,
-            "AUC within each part (all methods):", per_part]
+    blocks = ["Each score of the calibration set's grasps against the same trials: nominal force "
+              "closure (1 or 0 at the planned contacts, the plan's mu), the Ferrari-Canny "
+              "epsilon (soft fingers, friction cones of 8 edges, torque over the package's "
+              "largest radius from the centre of mass), the plan's P_F and P_S (the plan's own, "
+              "or computed on the package under the plan's noise for a P_F plan). Intervals "
+              "95 % from the same cluster-bootstrap resamples for every score; a ceiling (P_F "
+              "and P_S only) is what a perfect predictor would reach on the same set.", table,
+              "The paired gain of P_S over P_F (the AUC difference on each of the same "
+              "resamples):", gains,
+              "AUC within each part (all methods):", per_part]
+    settings = sensitivity["baseline"]["settings"] if sensitivity else {}
+    for point in (sensitivity or {}).get("points", []):
+        if not point.get("comparators"):
+            continue
+        c = point["comparators"]["pooled"]
+        name = point_name(point["variable"], point["value"], settings)
+        blocks += [f"The same grasps against the trials at {name} ({c['trials']} trials, all "
+                   "methods):",
+                   _Table(["score", "AUC", "AUC within part", "Spearman"],
+                          [[SCORE_NAMES[score], _with_ceiling(r["auc"]),
+                            _with_ceiling(r["auc_within_part"]), _with_ceiling(r["spearman"])]
+                           for score, r in c["scores"].items()]
+                          + [["P_S - P_F", _with_ceiling(c["ps_minus_pf"]["auc"]),
+                              _with_ceiling(c["ps_minus_pf"]["auc_within_part"]), ""]])]
+    return blocks
 
 
 def _sensitivity_section(sensitivity: dict) -> list[_Block]:
@@ -528,7 +551,8 @@ def _document(folder: Path, metrics: dict, csv_files: list[str]) -> list[tuple[s
                  ("Calibration", _calibration_section(metrics))]
     comparators = metrics["calibration"].get("comparators")
     if comparators:
-        sections.append(("Comparators", _comparators_section(comparators)))
+        sections.append(("Comparators", _comparators_section(comparators,
+                                                             metrics.get("sensitivity"))))
     if metrics.get("sensitivity"):
         sections.append(("Sensitivity", _sensitivity_section(metrics["sensitivity"])))
     if metrics.get("convergence"):
@@ -620,7 +644,8 @@ def write_report(folder: str | os.PathLike, metrics: dict, timings: dict | None 
               "calibration.csv": _calibration_csv(metrics)}
     comparators = metrics["calibration"].get("comparators")
     if comparators:
-        tables["comparators.csv"] = _comparators_csv(comparators)
+        tables["comparators.csv"] = _comparators_csv(
+            comparators, _sensitivity_comparators(metrics.get("sensitivity")))
     else:
         (folder / "comparators.csv").unlink(missing_ok=True)  # of an earlier run
     if metrics.get("sensitivity"):

@@ -29,7 +29,9 @@ Spearman and the Brier scores (each with its cluster-bootstrap interval and perf
 ceiling, :func:`sim.evaluation.calibration.calibration_report`; P_F is the only score a plan
 records per grasp, so these are every metric the calibration set has), the per-part and
 per-method AUCs and the failure causes. :func:`sensitivity_metrics` adds each point's change
-from the baseline; :func:`flips` counts, trial by trial (matched by part, method, pose, grasp
+from the baseline and its comparators (every score of the calibration grasps against the
+point's trials, :func:`sim.evaluation.comparators.comparator_metrics`: the same grasps, so the
+same scores, against other outcomes); :func:`flips` counts, trial by trial (matched by part, method, pose, grasp
 and repeat), the outcomes a convergence variant changes. Pure functions of rows (no physics).
 """
 
@@ -39,6 +41,7 @@ import math
 from collections import Counter
 
 from sim.evaluation.calibration_set import calibration_metrics
+from sim.evaluation.comparators import comparator_metrics
 from sim.stats import wilson_interval
 
 STATISTICS = ("auc", "auc_within_part", "spearman", "brier_trials", "brier_rates")
@@ -127,10 +130,12 @@ def _delta(point: dict, baseline: dict) -> dict:
 def sensitivity_metrics(baseline_rows, points, methods, seed: int, bins: int,
                         baseline_settings: dict) -> dict:
     """metrics.json ``sensitivity``: ``{"baseline": {"settings", **summary}, "points":
-    [{"variable", "value", "applied", **summary, "delta"}]}``.
+    [{"variable", "value", "applied", **summary, "delta", "comparators"}]}``, ``comparators``
+    as metrics.json ``calibration.comparators`` over the point's rows.
 
     baseline_rows : the campaign's calibration rows; points : (variable, value, applied, rows)
-    per grid point, ``applied`` the simulate() keywords it ran with; baseline_settings : the
+    per grid point, ``applied`` the simulate() keywords it ran with, the rows with the
+    comparator scores; baseline_settings : the
     campaign's values of the variables (``grip_force`` 1.0, ``mu``, ``noise_scale``)
     """
     baseline = study_summary(baseline_rows, methods, seed, bins)
@@ -138,7 +143,8 @@ def sensitivity_metrics(baseline_rows, points, methods, seed: int, bins: int,
     for variable, value, applied, rows in points:
         summary = study_summary(rows, methods, seed, bins)
         out.append({"variable": variable, "value": value, "applied": applied, **summary,
-                    "delta": _delta(summary, baseline)})
+                    "delta": _delta(summary, baseline),
+                    "comparators": comparator_metrics(rows, methods, seed)})
     return {"baseline": {"settings": baseline_settings, **baseline}, "points": out}
 
 
