@@ -77,16 +77,18 @@ def current_umask() -> int:
     return mask
 
 
-def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> None:
+def write_bytes_atomic(path: str | os.PathLike, data: bytes, mode: int | None = None) -> None:
     """Write ``data`` to ``path`` atomically (temporary file in the same folder, flushed to disk,
-    then renamed), with the mode a plain ``open`` would give (0644 under umask 022); missing
-    folders are made."""
+    then renamed), with ``mode`` (default: the mode a plain ``open`` would give, 0644 under
+    umask 022; a secret gets 0o600, which the file has from its first byte); missing folders
+    are made."""
     path = Path(path)
     folder = path.parent if str(path.parent) else Path(".")
     folder.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
     try:
-        os.chmod(tmp, 0o666 & ~current_umask())  # mkstemp makes 0600; outputs get the usual mode
+        # mkstemp makes 0600; outputs get the usual mode
+        os.chmod(tmp, 0o666 & ~current_umask() if mode is None else mode)
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
             fh.flush()

@@ -29,7 +29,8 @@ from __future__ import annotations
 import numpy as np
 
 from grippers import ParallelJawGripper
-from planner.service.collision import DEFAULT_BACKOFF, DEFAULT_CLEARANCE, CollisionChecker
+from planner.service.collision import CollisionChecker
+from planner.service.params import DEFAULT_BACKOFF, DEFAULT_CLEARANCE
 
 TOLERANCE = 1e-4
 """m: how far the true surface may reach into a gripper box before it is a collision."""

@@ -47,8 +47,8 @@ import numpy as np
 
 from planner.errors import PpgpError
 from planner.roles import ROLE_PUBLIC
+from planner.service.params import DEFAULT_CAP
 
-DEFAULT_CAP = 20_000
 CHUNK_ROWS = 128
 # float32 unit roundoff times a safety factor: the float32 pre-filter is loosened by this
 # (relative to the contacts' radius) so that it never drops a pair the float64 test keeps.

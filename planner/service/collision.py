@@ -25,7 +25,7 @@ What is checked
   table and mesh tests, so the approach keeps at least ``margin`` from the masked surface and
   the table along each box axis (a little more towards the box's edges and corners: the grown
   box holds the ball of radius ``margin`` around every point of the box). The planner's
-  ``clearance_margin`` (:class:`planner.service.plan.PlanParams`) is this ``margin``.
+  ``clearance_margin`` (:class:`planner.service.params.PlanParams`) is this ``margin``.
 - Table: the lowest corner of each swept box, in closed form, must not be below the table
   plane z = 0 by more than ``table_tolerance`` (default 1 micrometre). The planner's poses
   come from :meth:`CollisionChecker.grasp_frames`, which first slides a gripper that would
@@ -63,23 +63,9 @@ import trimesh
 
 from grippers import ParallelJawGripper, collision_boxes, fcl_collision_objects
 from planner.errors import PpgpError
+from planner.service.params import DEFAULT_BACKOFF, DEFAULT_CLEARANCE
 from planner.service.gripper_pose import approach_for_pose, down_in_part, gripper_frames
 from planner.service.rays import RayScene
-
-DEFAULT_BACKOFF = 0.10
-"""Approach back-off (m): Dex-Net backs off 0 to 0.1 m."""
-
-DEFAULT_CLEARANCE = 0.01
-"""Extra jaw opening over the grasp width (m), split evenly between the two fingers."""
-
-DEFAULT_MARGIN = 0.0
-"""How far (m) the grown gripper boxes keep the approach from the masked surface and the
-table in planning (``--clearance-margin``). The physics body's convex pieces bulge 0.4-2.4 mm
-past the true surface, which argues for about 2 mm. Grasps slide along the pads to keep the
-margin from the table (:meth:`CollisionChecker.grasp_frames`), but the margin beside the part
-still costs whole parts at 2 mm: ariac_gear (78.4 mm across its teeth, 0.8 mm of standoff
-per side in franka's 80 mm stroke) and the most probable pose of tm_octagonal_pocket_bracket
-(bbox, hull) get none, so the default stays 0 (docs/method.md)."""
 
 DEFAULT_TABLE_TOLERANCE = 1e-6
 """How far below the table plane a gripper corner may be before it collides (m)."""

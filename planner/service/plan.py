@@ -48,7 +48,7 @@ import math
 import os
 import time
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
@@ -59,112 +59,31 @@ from planner.jsonio import dumps, to_jsonable, write_bytes_atomic
 from planner.package import UploadPackage, package_sha256, read_package
 from planner.roles import ROLE_PUBLIC
 from planner.service.candidates import (
-    DEFAULT_CAP,
     antipodal_pairs,
     candidate_contacts,
     grasps_from_pairs,
     shuffled,
 )
 from planner.service.collision import (
-    DEFAULT_BACKOFF,
-    DEFAULT_CLEARANCE,
-    DEFAULT_MARGIN,
     DEFAULT_TABLE_TOLERANCE,
     FLAG_NAMES,
     CollisionChecker,
 )
+from planner.service.params import PlanParams, RobustnessParams, planned_poses
 from planner.service.rays import RayScene
 from planner.service.robustness import (
-    OBJECT_NOISE,
-    RobustnessParams,
     close_jaws,
     probability_force_closure,
     probability_success,
 )
 from planner.service.subdivide import subdivide
-from planner.validate import check_int, check_real, pool_size
+from planner.validate import pool_size
 
 FORMAT = "ppgp.grasps/1"
 BLOCK = 2000
 """Candidates per robustness block: fixed, so results do not depend on workers or batch sizes."""
 
 _STREAM_CONTACTS, _STREAM_SHUFFLE, _STREAM_PF, _STREAM_PS = 0, 1, 2, 3
-
-METRICS = ("pf", "ps")
-"""The robustness metrics that threshold and rank grasps (``--metric``): P_F, force closure
-under noise (the paper's), and P_S, force closure with a collision-free approach under the
-in-plane noise of the stable pose (:func:`planner.service.robustness.probability_success`)."""
-
-MAX_MARGIN = 0.01
-"""Largest clearance margin accepted (m)."""
-
-
-@dataclass(frozen=True)
-class PlanParams:
-    """Parameters of Algorithm 1 (defaults: DESIGN.md, from the paper unless noted).
-
-    n : int >= 1, grasps per stable pose
-    tau : float in [0, 1], keep grasps whose metric (P_F or P_S) exceeds tau
-    metric : ``"pf"`` or ``"ps"`` (:data:`METRICS`), the robustness that thresholds and ranks
-    eps : float > 0, edge length threshold of the subdivision (m)
-    min_prob : float in [0, 1), plan the stable poses with at least this probability
-    min_width : float >= 0, narrowest grasp (m); below it the jaws would pinch a sliver
-    contact_cap : int >= 1, most candidate contacts (area-weighted subsample above it)
-    backoff : float, approach distance checked for collisions (m)
-    clearance : float, jaw opening beyond the grasp width (m)
-    clearance_margin : float >= 0, how far the swept gripper boxes keep from the masked surface
-        and the table (m), in the nominal check and in P_S (each box grown by it on every side)
-    seed : int >= 0
-    robustness : RobustnessParams (samples, mu, sigmas)
-    """
-
-    n: int = 10000
-    tau: float = 0.01
-    metric: str = "pf"
-    eps: float = 0.02
-    min_prob: float = 0.01
-    min_width: float = 0.002
-    contact_cap: int = DEFAULT_CAP
-    backoff: float = DEFAULT_BACKOFF
-    clearance: float = DEFAULT_CLEARANCE
-    clearance_margin: float = DEFAULT_MARGIN
-    seed: int = 0
-    robustness: RobustnessParams = field(default_factory=RobustnessParams)
-
-    def __post_init__(self) -> None:
-        check_int(self.n, "--n", "the number of grasps per stable pose", low=1)
-        check_real(self.tau, "--tau", "the robustness threshold", 0.0, 1.0, hint="e.g. 0.01")
-        if self.metric not in METRICS:
-            raise PpgpError(f"--metric {self.metric!r}: give pf (force closure under noise) or "
-                            "ps (force closure and a collision-free approach)")
-        check_real(self.eps, "--eps", "the edge length threshold in metres", 0.0, low_open=True,
-                   hint="e.g. 0.02")
-        check_real(self.min_prob, "--min-prob", "the stable pose threshold", 0.0, 1.0,
-                   high_open=True, hint="e.g. 0.01")
-        check_real(self.min_width, "plan parameter min_width", "the narrowest grasp in metres",
-                   0.0, hint="e.g. 0.002")
-        check_int(self.contact_cap, "plan parameter contact_cap", "the most candidate contacts",
-                  low=1)
-        check_real(self.backoff, "plan parameter backoff",
-                   "the approach distance checked in metres", 0.0, 1.0, hint="e.g. 0.1")
-        check_real(self.clearance, "plan parameter clearance",
-                   "the jaw opening beyond the grasp width in metres", 0.0, 1.0,
-                   hint="e.g. 0.01")
-        check_real(self.clearance_margin, "--clearance-margin",
-                   "the distance the approach keeps from the part and the table in metres", 0.0,
-                   MAX_MARGIN, hint=f"e.g. {DEFAULT_MARGIN}")
-        check_int(self.seed, "--seed", "the seed", low=0)
-        if not isinstance(self.robustness, RobustnessParams):
-            raise PpgpError(f"plan parameter robustness {self.robustness!r}: give "
-                            "RobustnessParams")
-
-    def to_dict(self) -> dict:
-        """The parameters as recorded in grasps.json: the fields, with the metric's object
-        noise model in ``robustness.object_noise`` (:data:`OBJECT_NOISE`)."""
-        record = asdict(self)
-        record["robustness"]["object_noise"] = OBJECT_NOISE[self.metric]
-        return record
-
 
 @dataclass(frozen=True)
 class _Candidates:
@@ -414,7 +333,8 @@ def _grasp_records(pose, chosen: np.ndarray, contacts: np.ndarray, normals: np.n
 
 def plan_grasps(package: UploadPackage, gripper: ParallelJawGripper, params: PlanParams,
                 workers: int = 1, timing: bool = False,
-                progress: Callable[[int, int], None] | None = None) -> dict:
+                progress: Callable[[int, int], None] | None = None,
+                poses_done: Callable[[int, int], None] | None = None) -> dict:
     """Algorithm 1 on an upload package: the ``ppgp.grasps/1`` document.
 
     package : UploadPackage (the masked part; the service never sees the true part)
@@ -425,6 +345,8 @@ def plan_grasps(package: UploadPackage, gripper: ParallelJawGripper, params: Pla
     timing : record each pose's wall-clock seconds (otherwise ``seconds`` is null, so the
         same inputs give byte-identical documents)
     progress : optional callback(candidates_looked_at, candidates_total) per block
+    poses_done : optional callback(poses_planned, poses_to_plan), once before the first pose
+        and after each
     """
     pool_size(workers, 1)  # refuse a bad count before the work
     streams = np.random.SeedSequence(params.seed).spawn(4)
@@ -434,12 +356,11 @@ def plan_grasps(package: UploadPackage, gripper: ParallelJawGripper, params: Pla
                                backoff=params.backoff, clearance=params.clearance,
                                margin=params.clearance_margin)
     cache = _Robustness(package, candidates, gripper, params, streams, workers, checker)
-    poses = [(i, p) for i, p in enumerate(package.poses) if p.probability >= params.min_prob]
-    if not poses:
-        raise PpgpError(f"no stable pose of the package has probability >= {params.min_prob}: "
-                        "lower --min-prob")
+    poses = planned_poses(package, params.min_prob)
     total = len(candidates.widths)
     records = []
+    if poses_done:
+        poses_done(0, len(poses))
     try:
         for index, pose in poses:
             start = time.perf_counter()
@@ -456,6 +377,8 @@ def plan_grasps(package: UploadPackage, gripper: ParallelJawGripper, params: Pla
                 "seconds": round(time.perf_counter() - start, 3) if timing else None,
                 "grasps": grasps,
             })
+            if poses_done:
+                poses_done(len(records), len(poses))
     finally:
         cache.close()
     return {
@@ -526,18 +449,20 @@ class Plan:
 def plan_package(package: UploadPackage | str | os.PathLike | bytes,
                  gripper: ParallelJawGripper | str | os.PathLike = "franka_hand",
                  params: PlanParams | None = None, *, workers: int = 1, timing: bool = False,
-                 progress: Callable[[int, int], None] | None = None) -> Plan:
+                 progress: Callable[[int, int], None] | None = None,
+                 poses_done: Callable[[int, int], None] | None = None) -> Plan:
     """Algorithm 1 on an upload package, as ``ppgp plan`` runs it: a :class:`Plan`.
 
     package : UploadPackage, or the path (or bytes) of a part.ppgp (:func:`read_package`)
     gripper : ParallelJawGripper, or a preset name or gripper JSON path (:func:`load_gripper`)
     params : PlanParams (default: the paper's, ``PlanParams()``)
-    workers, timing, progress : as :func:`plan_grasps`
+    workers, timing, progress, poses_done : as :func:`plan_grasps`
     """
     if not isinstance(package, UploadPackage):
         package = read_package(package)
     if not isinstance(gripper, ParallelJawGripper):
         gripper = load_gripper(gripper)
     document = plan_grasps(package, gripper, params if params is not None else PlanParams(),
-                           workers=workers, timing=timing, progress=progress)
+                           workers=workers, timing=timing, progress=progress,
+                           poses_done=poses_done)
     return Plan(document)

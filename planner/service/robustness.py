@@ -83,60 +83,15 @@ import numpy as np
 
 from planner.errors import PpgpError
 from planner.roles import ROLE_PUBLIC
+from planner.service.params import BATCH_COLUMNS, RobustnessParams
 from planner.service.rays import RayScene
-from planner.validate import check_int, check_real
 
 NOISE_PER_SAMPLE = 10  # xi_o (3), xi_g (3), combined translation (3), friction (1)
 """Standard normals per sample, for P_F and for P_S (whose order the module docstring gives)."""
 
-OBJECT_NOISE = {"pf": "isotropic", "ps": "in_plane"}
-"""The object noise model of each metric: P_F perturbs the object in 3-D about its centre of
-mass (Dex-Net), P_S in the table plane of the stable pose."""
-
 PS_BATCH_COLUMNS = 1 << 15
 """Most noisy samples (grasps x samples) per vectorised step of P_S (its gripper frames and
 collision boxes take about 1 kB per sample)."""
-
-BATCH_COLUMNS = 1 << 18
-"""Most noisy closings (grasps x samples) per vectorised step of P_F: the grasps per step
-shrink as ``samples`` grows, so a step's arrays stay near 60 MB whatever the samples."""
-
-MAX_SAMPLES = BATCH_COLUMNS
-"""Most Monte-Carlo samples per grasp: one grasp's noise must fit one step."""
-
-MAX_MU = 10.0
-"""Largest mean friction coefficient accepted (a friction cone of 84 degrees)."""
-
-
-@dataclass(frozen=True)
-class RobustnessParams:
-    """Monte-Carlo settings for P_F (defaults: the paper and Dex-Net 1.0).
-
-    samples : int >= 1, Monte-Carlo samples per grasp
-    mu : float >= 0, mean Coulomb friction coefficient
-    sigma_object_translation, sigma_gripper_translation : float >= 0, metres (per axis)
-    sigma_object_rotation, sigma_gripper_rotation : float >= 0, radians (per axis of xi)
-    sigma_mu : float >= 0, standard deviation of the friction coefficient
-    """
-
-    samples: int = 25
-    mu: float = 0.5
-    sigma_object_translation: float = 0.005
-    sigma_object_rotation: float = 0.1
-    sigma_gripper_translation: float = 0.005
-    sigma_gripper_rotation: float = 0.1
-    sigma_mu: float = 0.1
-
-    def __post_init__(self):
-        check_int(self.samples, "--samples", "the Monte-Carlo samples per grasp", 1, MAX_SAMPLES,
-                  hint="25 is the paper's")
-        check_real(self.mu, "--mu", "the mean friction coefficient", 0.0, MAX_MU,
-                   hint="0.5 is Dex-Net's")
-        for name in ("sigma_object_translation", "sigma_object_rotation",
-                     "sigma_gripper_translation", "sigma_gripper_rotation", "sigma_mu"):
-            check_real(getattr(self, name), f"robustness parameter {name}", "a standard deviation",
-                       0.0)
-
 
 def _is_integer(value) -> bool:
     return isinstance(value, (int, np.integer)) and not isinstance(value, bool)

@@ -43,6 +43,7 @@ COMMANDS = {
     "plan": "ppgp.cli.plan_cmd:plan_command",
     "poses": "ppgp.cli.poses_cmd:poses_command",
     "regress": "ppgp.cli.regress_cmd:regress_command",
+    "serve": "ppgp.cli.serve_cmd:serve_command",
     "simulate": "ppgp.cli.simulate_cmd:simulate_command",
 }
 

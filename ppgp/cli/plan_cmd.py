@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import json
+
 import click
 from tqdm import tqdm
 
-from grippers import load_gripper
-from planner.package import read_package
-from planner.service.plan import PlanParams, plan_package
-from planner.service.robustness import MAX_MU, MAX_SAMPLES, RobustnessParams
+from grippers import list_presets, load_gripper
+from planner.package import package_sha256, read_package
+from planner.service.params import MAX_MU, MAX_SAMPLES, PlanParams, RobustnessParams
+from planner.service.plan import plan_package
 from planner.validate import pool_size
 from ppgp.cli.app import say
 
@@ -51,36 +53,99 @@ def gripper_option(func):
 @click.option("--timing/--no-timing", default=False, show_default=True,
               help="Record each pose's wall-clock seconds in grasps.json (the file is then "
                    "no longer byte-identical across runs).")
+@click.option("--service", metavar="URL", default=None,
+              help="Plan on the planning service at URL ('ppgp serve', docs/service.md) "
+                   "instead of here: the package is uploaded, the job polled, the grasps "
+                   "downloaded (the same bytes as planning here).")
+@click.option("--token-file", type=click.Path(dir_okay=False), default=None,
+              help="With --service: the file holding your token  [default: $PPGP_TOKEN].")
+@click.option("--job", "job_id", metavar="ID", default=None,
+              help="With --service: resume job ID (printed when it was submitted) instead of "
+                   "submitting again; it keeps the parameters it was submitted with.")
 @click.option("-o", "--output", type=click.Path(dir_okay=False), required=True,
               help="Where to write grasps.json (format ppgp.grasps/1, see docs/formats.md).")
-def plan_command(package_path, gripper, n, tau, metric, clearance_margin, eps, samples, mu,
-                 min_prob, seed, workers, timing, output):
+@click.pass_context
+def plan_command(ctx, package_path, gripper, n, tau, metric, clearance_margin, eps, samples,
+                 mu, min_prob, seed, workers, timing, service, token_file, job_id, output):
     """Plan robust, collision-free grasps for each stable pose of PACKAGE (part.ppgp).
 
     The planner sees the upload package and nothing else: the masked mesh, its face roles and
-    the stable poses. Grasps touch public faces only and are ranked by the metric.
+    the stable poses. Grasps touch public faces only and are ranked by the metric. With
+    --service URL the planning runs on a planning service, and only the package is sent.
     """
     params = PlanParams(n=n, tau=tau, metric=metric, eps=eps, min_prob=min_prob, seed=seed,
                         clearance_margin=clearance_margin,
                         robustness=RobustnessParams(samples=samples, mu=mu))
     pool_size(workers, 1)  # a bad count is refused before the package is read
-    package = read_package(package_path)
-    hand = load_gripper(gripper)
-    with tqdm(desc="candidates", unit="grasp", unit_scale=True, leave=False,
-              disable=None) as bar:
-        def progress(looked, total):
-            bar.total = total
-            bar.update(looked)
+    if service is None:
+        if job_id is not None or token_file is not None:
+            raise click.UsageError("--job and --token-file go with --service URL")
+        package = read_package(package_path)
+        hand = load_gripper(gripper)
+        with tqdm(desc="candidates", unit="grasp", unit_scale=True, leave=False,
+                  disable=None) as bar:
+            def progress(looked, total):
+                bar.total = total
+                bar.update(looked)
 
-        plan = plan_package(package, hand, params, workers=workers, timing=timing,
-                            progress=progress)
-    plan.write(output)
-    document = plan.document
+            plan = plan_package(package, hand, params, workers=workers, timing=timing,
+                                progress=progress)
+        plan.write(output)
+        document = plan.document
+    else:
+        for option in ("workers", "timing"):
+            if ctx.get_parameter_source(option) != click.core.ParameterSource.DEFAULT:
+                raise click.UsageError(f"--{option} is the service's to choose, not the "
+                                       "client's: leave it out with --service")
+        document = _plan_on_service(service, token_file, job_id, package_path, gripper,
+                                    params, output)
+    _report(document, output)
+
+
+def _plan_on_service(url, token_file, job_id, package_path, gripper, params, output) -> dict:
+    """Plan (or resume job ``job_id``) on the service at ``url`` and write its grasps.json
+    to ``output``; its document."""
+    from planner.jsonio import write_bytes_atomic
+    from planner.owner.client import ServiceClient, ServiceError
+
+    client = ServiceClient.connect(url, token_file)
+    package = read_package(package_path)
+    hand = load_gripper(gripper)  # a bad one is refused before anything is sent
+    if job_id is None:  # a preset goes by name (the service's presets), a gripper file whole
+        status = client.submit(package, gripper if gripper in list_presets() else hand, params)
+        job_id = status["id"]
+        say(f"job {job_id} submitted to {url} (resume with --job {job_id})")
+    else:
+        status = client.status(job_id)
+        if status["package_sha256"] != package_sha256(package):
+            raise ServiceError(f"job {job_id} was submitted with another package than "
+                               f"{package_path}")
+    with tqdm(desc="poses", unit="pose", leave=False, disable=None) as bar:
+        def progress(status):
+            p = status["progress"]
+            bar.total = p["poses_total"]
+            bar.n = p["poses_done"]
+            bar.set_postfix_str(status["state"] + (
+                f", {p['candidates_done']} of {p['candidates_total']} candidates"
+                if "candidates_done" in p else ""))
+
+        done = client.wait(job_id, progress)
+    data = client.grasps(job_id, done)
+    write_bytes_atomic(output, data)
+    seconds = done["seconds"]
+    say(f"job {job_id} done on the service: {seconds['queued']:.1f} s queued, "
+        f"{seconds['running']:.1f} s planning")
+    return json.loads(data)
+
+
+def _report(document: dict, output) -> None:
+    """Say what a plan found: its notes, the candidates and each pose's counts."""
     for note in document["notes"]:
         say(note)
     c = document["candidates"]
     say(f"{c['contacts']} contacts, {c['pairs_total']} pairs, {c['within_width']} within "
-        f"{hand.max_opening * 1000:g} mm, {c['antipodal']} antipodal")
+        f"{document['gripper']['max_opening'] * 1000:g} mm, {c['antipodal']} antipodal")
+    metric, tau = document["parameters"]["metric"], document["parameters"]["tau"]
     for pose in document["poses"]:
         k = pose["counts"]
         say(f"pose {pose['pose_id']} (p = {pose['probability']:.3f}): {k['accepted']} grasps "

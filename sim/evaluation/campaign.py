@@ -95,8 +95,7 @@ from planner.errors import PpgpError
 from planner.owner.labels import Labels, check_nested, make_labels, read_labels
 from planner.owner.masking import METHODS
 from planner.owner.part import BUILTIN_PREFIX, Part
-from planner.service.collision import DEFAULT_MARGIN
-from planner.service.plan import MAX_MARGIN, METRICS
+from planner.service.params import DEFAULT_MARGIN, MAX_MARGIN, METRICS
 from planner.validate import check_bool, check_int, check_real
 from sim.body import DEFAULT_DENSITY, DEFAULT_THRESHOLD
 from sim.perturbation import NOISE_MODES
