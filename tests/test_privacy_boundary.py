@@ -32,7 +32,7 @@ from tests.helpers import run_cli
 SERVICE_FILES = sorted(
     [REPO / "planner" / f"{name}.py" for name in ("package", "coverage", "roles", "jsonio",
                                                    "errors", "units")]
-    + list((REPO / "planner" / "service").glob("*.py"))
+    + list((REPO / "planner" / "service").rglob("*.py"))
 )
 FORBIDDEN = ("planner.owner", "sim", "pybullet", "matplotlib", "coacd")
 """What the planning side must never import (the owner's side and the harness's engines)."""

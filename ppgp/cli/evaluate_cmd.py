@@ -42,11 +42,18 @@ from sim.simulate import WorkerCrashed
 @click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True,
               help="Processes for planning and simulation (results do not depend on it).")
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
+@click.option("--service", metavar="URL", default=None,
+              help="Plan on the planning service at URL ('ppgp serve'), as a factory would, "
+                   "instead of here  [default: the campaign's [service] url, if any].")
+@click.option("--token-file", type=click.Path(dir_okay=False), default=None,
+              help="The token for --service  [default: the campaign's token_file, else "
+                   "$PPGP_TOKEN].")
 @cache_option
 @click.option("-o", "--output", type=click.Path(file_okay=False), required=True,
               help="Report folder (resumed if it holds an earlier run of the same campaign).")
 def evaluate_command(campaign_file, part, units, labels, n, sim_grasps, calibration_per_bin,
-                     repeats, sensitivity, convergence, workers, seed, cache_dir, output):
+                     repeats, sensitivity, convergence, workers, seed, service, token_file,
+                     cache_dir, output):
     """Evaluate masking on parts: plan on each masked package, measure coverage against the
     true part's executable grasps, collisions with the true mesh and lift success in
     simulation, and write Table I, Figures 6-7, calibration and a report to OUTPUT.
@@ -62,9 +69,19 @@ def evaluate_command(campaign_file, part, units, labels, n, sim_grasps, calibrat
                 else one_part_campaign(part, units, list(labels)))
     campaign = campaign.with_overrides(n=n, sim_grasps=sim_grasps,
                                        calibration_per_bin=calibration_per_bin, repeats=repeats)
+    entry = campaign.service
+    url = service or (entry.url if entry is not None else None)
+    if url is None and token_file is not None:
+        raise click.UsageError("--token-file goes with --service URL (or a campaign [service])")
+    client = None
+    if url is not None:
+        from planner.owner.client import ServiceClient
+
+        client = ServiceClient.connect(url, token_file or (entry.token_file if entry else None))
+        say(f"planning on the service at {url}")
     with progress_bar("trials", "trial") as progress:
         options = RunOptions(seed=seed, workers=workers, cache_dir=cache_dir, say=say,
-                             progress=progress)
+                             progress=progress, service=client)
         try:
             metrics = evaluate(campaign, output, options, sensitivity=sensitivity,
                                convergence=convergence)

@@ -38,6 +38,10 @@ A campaign is a TOML file (``ppgp evaluate CAMPAIGN.toml``)::
     solver_iterations = 150           # (the harness: 50)
     coacd_threshold = 0.01            # (default: half the campaign's)
 
+    [service]                         # optional: plan on a planning service (ppgp serve)
+    url = "https://planner.example"   # instead of here (ppgp evaluate --service overrides)
+    token_file = "planner.token"      # the token, relative to this file (default $PPGP_TOKEN)
+
     [[part]]
     name = "gello_franka_l6"          # unique; names the part's folder in the report
     file = "../../shared/parts/gello_franka_l6.stl"   # or "builtin:NAME"
@@ -246,6 +250,31 @@ class Settings:
 
 
 @dataclass(frozen=True)
+class ServiceEntry:
+    """A campaign's ``[service]``: the planning service's ``url`` and the ``token_file``
+    (absolute; None: the token is in ``$PPGP_TOKEN``). It changes where plans are made, not
+    what they are: the service writes the bytes local planning writes."""
+
+    url: str
+    token_file: Path | None = None
+
+
+def _service(raw: Any, base: Path) -> ServiceEntry | None:
+    """The ``[service]`` table (None if absent), checked."""
+    if raw is None:
+        return None
+    if not isinstance(raw, dict) or set(raw) - {"url", "token_file"} or not isinstance(
+            raw.get("url"), str) or not isinstance(raw.get("token_file", ""), str):
+        raise PpgpError('campaign [service]: give url = "http://HOST:PORT" (or https://...) '
+                        'and optionally token_file = "FILE"')
+    if not raw["url"].startswith(("http://", "https://")):
+        raise PpgpError(f"campaign [service] url {raw['url']!r}: give http://HOST:PORT or "
+                        "https://HOST")
+    token = raw.get("token_file")
+    return ServiceEntry(raw["url"], None if token is None else base / token)
+
+
+@dataclass(frozen=True)
 class Campaign:
     """A parsed campaign: ``name``, ``settings`` (:class:`Settings`), ``parts`` (tuple of
     :class:`PartEntry`)."""
@@ -258,6 +287,8 @@ class Campaign:
     (:meth:`sensitivity_grid`)."""
     convergence: tuple[tuple[str, float], ...] | None = None
     """The ``[convergence]`` variants (variant, value); None: the default."""
+    service: ServiceEntry | None = None
+    """The ``[service]`` table: plan on that planning service (None: plan here)."""
 
     def sensitivity_grid(self) -> tuple[tuple[str, float], ...]:
         """The grid points ``--sensitivity`` runs (the table's, else :data:`DEFAULT_GRID`
@@ -426,10 +457,12 @@ def read_campaign(path: str | Path) -> Campaign:
         raise PpgpError(f"cannot read campaign file {path}: {error}") from None
     except tomllib.TOMLDecodeError as error:
         raise PpgpError(f"campaign file {path} is not valid TOML: {error}") from None
-    unknown = sorted(set(raw) - {"name", "defaults", "sensitivity", "convergence", "part"})
+    unknown = sorted(set(raw) - {"name", "defaults", "sensitivity", "convergence", "service",
+                                 "part"})
     if unknown:
         raise PpgpError(f"campaign file {path}: unknown key {unknown[0]!r}; a campaign has "
-                        "name, [defaults], [sensitivity], [convergence] and [[part]] tables")
+                        "name, [defaults], [sensitivity], [convergence], [service] and [[part]] "
+                        "tables")
     name = _check_name(raw.get("name", path.stem), f"campaign file {path}")
     parts_raw = raw.get("part")
     if not isinstance(parts_raw, list) or not parts_raw:
@@ -444,7 +477,7 @@ def read_campaign(path: str | Path) -> Campaign:
                         "be unique")
     settings = _settings(raw.get("defaults"))
     return Campaign(name, settings, parts, _sensitivity(raw.get("sensitivity"), settings),
-                    _convergence(raw.get("convergence")))
+                    _convergence(raw.get("convergence")), _service(raw.get("service"), base))
 
 
 def one_part_campaign(part: str, units: str, labels: list[str] | tuple[str, ...]) -> Campaign:

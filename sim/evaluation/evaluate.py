@@ -66,8 +66,9 @@ import numpy as np
 from grippers import ParallelJawGripper, load_gripper
 from planner.coverage import mesh_diameter
 from planner.errors import PpgpError
-from planner.jsonio import write_json_atomic
+from planner.jsonio import write_bytes_atomic, write_json_atomic
 from planner.owner.audit import audit_package
+from planner.owner.client import ServiceClient
 from planner.owner.labels import Labels
 from planner.owner.masking import mask_part
 from planner.owner.part import Part, load_part
@@ -129,13 +130,16 @@ CONVERGENCE = "convergence"
 class RunOptions:
     """How to run (not what to measure): ``seed``, ``workers`` (processes for planning and
     simulation), ``cache_dir`` (coacd cache, None: the default), ``say`` (messages),
-    ``progress`` (callback(done, total) of trials, for a progress bar)."""
+    ``progress`` (callback(done, total) of trials, for a progress bar), ``service`` (a
+    :class:`~planner.owner.client.ServiceClient`: every plan is made on that planning
+    service, from the upload package alone, as a factory would get it; None: here)."""
 
     seed: int = 0
     workers: int = 1
     cache_dir: str | None = None
     say: Callable[[str], None] = lambda message: None
     progress: Callable[[int, int], None] | None = None
+    service: ServiceClient | None = None
 
 
 @dataclass
@@ -169,9 +173,10 @@ def load_entry(entry: PartEntry) -> tuple[Part, list[Labels]]:
 
 
 def _plan(folder: Path, name: str, package: UploadPackage, gripper: ParallelJawGripper,
-          params: PlanParams, workers: int) -> tuple[dict, Path, float]:
+          params: PlanParams, options: RunOptions) -> tuple[dict, Path, float]:
     """The plan of ``package`` in ``folder/name.grasps.json``, reused when that file holds a
-    plan of the same package, gripper and parameters. Returns (document, path, seconds)."""
+    plan of the same package, gripper and parameters; made here with ``options.workers``, or
+    on ``options.service`` (the same bytes). Returns (document, path, seconds)."""
     path = folder / f"{name}.grasps.json"
     try:
         doc = json.loads(path.read_text(encoding="utf-8"))
@@ -182,8 +187,10 @@ def _plan(folder: Path, name: str, package: UploadPackage, gripper: ParallelJawG
     except (OSError, ValueError, AttributeError):
         pass
     start = time.perf_counter()
-    doc = plan_grasps(package, gripper, params, workers=workers)
-    write_json_atomic(path, doc)
+    if options.service is not None:
+        write_bytes_atomic(path, options.service.plan_bytes(package, gripper, params))
+    else:
+        write_json_atomic(path, plan_grasps(package, gripper, params, workers=options.workers))
     return json.loads(path.read_text(encoding="utf-8")), path, time.perf_counter() - start
 
 
@@ -262,7 +269,7 @@ class _PartEvaluation:
 
         def compute():  # the plan is kept: the unmasked calibration set is drawn from it
             doc, _, _ = _plan(self.folder, f"{TAU0}.{UNMASKED}", package, self.gripper, params,
-                              self.options.workers)
+                              self.options)
             return {str(k): v.to_dict() for k, v in pose_arrays(doc).items()}
 
         result = self.store.run("executable", inputs, compute)
@@ -285,7 +292,7 @@ class _PartEvaluation:
                 lambda: audit_package(package, self.part, labels.private))
             seconds["audit"] = self.store.seconds[f"{method}.audit"]
         doc, path, seconds["plan"] = _plan(self.folder, method, package, self.gripper,
-                                           self.params(), self.options.workers)
+                                           self.params(), self.options)
         self._plans[method] = doc
         planned = pose_arrays(doc)
         poses = []
@@ -359,7 +366,7 @@ class _PartEvaluation:
         s = self.settings
         labels = None if method == UNMASKED else self.labels[0]
         doc, path, seconds = _plan(self.folder, f"{TAU0}.{method}", self.package(method, labels),
-                                   self.gripper, self.tau0_params(method), self.options.workers)
+                                   self.gripper, self.tau0_params(method), self.options)
         timing = self.seconds.setdefault(method, {})
         timing["calibration_plan"] = seconds
         self._chosen[method] = select(read_grasps(path), self.calibration_poses(doc),
@@ -407,12 +414,12 @@ class _PartEvaluation:
             package = self.package("hull", labels)
             name = "hull" if k == 0 else f"nested-{k + 1}.hull"  # the first is the hull plan
             doc, _, _ = _plan(self.folder, name, package, self.gripper, self.params(),
-                              self.options.workers)
+                              self.options)
             c = coverage_against(pose_arrays(doc).get(self.top_pose, _empty()), e, self.lam)
             privacy.append({"gamma": labels.gamma, "coverage": c["coverage"]})
         package = self.package("hull", self.labels[0])
         doc, _, _ = _plan(self.folder, f"{TAU0}.hull", package, self.gripper,
-                          self.tau0_params("hull"), self.options.workers)
+                          self.tau0_params("hull"), self.options)
         swept = pose_arrays(doc).get(self.top_pose, _empty())
         e0 = self.executable.get(self.top_pose, _empty())
         robustness = []

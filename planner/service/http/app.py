@@ -122,9 +122,8 @@ def _status(job: Job, progress: dict, now: float) -> dict:
     }
 
 
-async def _bounded(request: Request, limit: int):
-    """The request body as a stream that raises _TooLarge once more than ``limit`` bytes came
-    (after refusing a declared Content-Length over the limit, before reading a byte)."""
+def _check_length(request: Request, limit: int) -> None:
+    """Refuse a declared Content-Length over ``limit`` before a byte of the body is read."""
     declared = request.headers.get("content-length")
     if declared is not None:
         if not declared.isdigit():
@@ -132,6 +131,11 @@ async def _bounded(request: Request, limit: int):
         if int(declared) > limit:
             raise ApiError(413, f"the request body is {int(declared)} bytes, more than this "
                                 f"service's limit of {limit}")
+
+
+async def _bounded(request: Request, limit: int):
+    """The request body as a stream that raises _TooLarge once more than ``limit`` bytes
+    came."""
     seen = 0
     async for chunk in request.stream():
         seen += len(chunk)
@@ -229,6 +233,9 @@ def create_app(store: JobStore, runner: Runner, tokens: TokenBook, limits: Limit
         if kind.split(";")[0].strip().lower() != "multipart/form-data":
             raise ApiError(415, f"the body is {kind or 'untyped'}: send multipart/form-data "
                                 "with a file part 'package' and a part 'params' (JSON)")
+        _check_length(request, limits.max_upload)
+        if "boundary=" not in kind:
+            raise ApiError(400, "the multipart/form-data Content-Type names no boundary")
         parser = MultiPartParser(request.headers, _bounded(request, limits.max_upload),
                                  max_files=1, max_fields=1, max_part_size=1024 * 1024)
         try:

@@ -2,13 +2,14 @@
 
 At start the job table is recovered (jobs left running by a killed server are queued again,
 files no job names removed), the worker slots start, then uvicorn serves the app until SIGINT
-or SIGTERM; the slots' workers are then stopped, and the jobs they planned are queued again at
-the next start.
+or SIGTERM; the slots' workers are then stopped (the function returns), and the jobs they
+planned are queued again at the next start.
 """
 
 from __future__ import annotations
 
 import os
+import signal
 import socket
 from typing import Callable
 
@@ -38,6 +39,10 @@ def bind(host: str, port: int) -> socket.socket:
     return sock
 
 
+def _stopped(signum, frame) -> None:
+    raise SystemExit(0)
+
+
 def serve(data: str | os.PathLike, tokens_file: str | os.PathLike, host: str, port: int,
           limits: Limits, say: Callable[[str], None]) -> None:
     """Serve the planning API on ``host``:``port`` with jobs in ``data`` until stopped."""
@@ -61,6 +66,8 @@ def serve(data: str | os.PathLike, tokens_file: str | os.PathLike, host: str, po
     if host not in LOOPBACK:
         say("plain HTTP on a non-loopback address: put the service behind a TLS reverse "
             "proxy (docs/service.md)")
+    for stop in (signal.SIGINT, signal.SIGTERM):  # uvicorn shuts down, then raises the
+        signal.signal(stop, _stopped)            # signal again: here, for the finally below
     runner.start()
     try:
         server.run(sockets=[sock])
