@@ -16,6 +16,8 @@ The chain (``examples/quickstart.py`` runs it)::
     ppgp.write_package("part.ppgp", package)
     plan = ppgp.plan_package("part.ppgp", "franka_hand", ppgp.PlanParams(n=50, seed=0))
     plan.write("grasps.json")                                # = ppgp plan's grasps.json
+    # or on a planning service ('ppgp serve'; the same bytes):
+    # ppgp.ServiceClient.connect(URL, "token.txt").plan("part.ppgp", "franka_hand", params)
     run = ppgp.simulate(part, plan, "trials.jsonl", max_grasps=5)
     # under the plan's own noise, 5 trials per grasp: ppgp.grasp_rates(run.rows) gives each
     # grasp's success rate with its Wilson 95 % interval
@@ -86,6 +88,9 @@ _EXPORTS = {
     "Plan": "planner.service.plan:Plan",
     "PlanParams": "planner.service.plan:PlanParams",
     "RobustnessParams": "planner.service.robustness:RobustnessParams",
+    # planning on a planning service (ppgp serve): the owner's client
+    "ServiceClient": "planner.owner.client:ServiceClient",
+    "ServiceError": "planner.owner.client:ServiceError",
     # the physics check (harness)
     "read_grasps": "sim.simulate:read_grasps",
     "simulate": "sim.simulate:simulate",
