@@ -115,7 +115,7 @@ _PLAN_SIGMAS = {"gripper_translation_sigma": "sigma_gripper_translation",
                 "object_rotation_sigma": "sigma_object_rotation",
                 "mu_sigma": "sigma_mu"}
 """TrialSettings sigma <- the plan's ``parameters.robustness`` field
-(:class:`planner.service.robustness.RobustnessParams`)."""
+(:class:`planner.service.params.RobustnessParams`)."""
 
 OVERRIDE_OPTIONS = {"gripper_translation_sigma": "--gripper-sigma-t",
                     "gripper_rotation_sigma": "--gripper-sigma-r",

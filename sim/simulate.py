@@ -109,7 +109,7 @@ class GraspsFile:
     for; method : str, the masking method; gripper : ParallelJawGripper and gripper_dict, its
     JSON form as in the file; backoff, clearance : float (m), the plan's collision parameters;
     robustness : dict or None, the plan's ``parameters.robustness`` (P_F's noise model: ``mu``
-    and the ``sigma_*`` of :class:`planner.service.robustness.RobustnessParams`), None if the
+    and the ``sigma_*`` of :class:`planner.service.params.RobustnessParams`), None if the
     file records none; metric : str, the plan's ``parameters.metric`` (``"pf"`` for a file
     that records none), which ranks its grasps; poses : tuple of dict ``{pose_id: int, T_table_part: (4, 4) float, grasps: list of the
     file's grasp dicts}`` in file order.

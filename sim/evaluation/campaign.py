@@ -185,7 +185,7 @@ class Settings:
     shake: bool = False
     density: float = DEFAULT_DENSITY
     coacd_threshold: float = DEFAULT_THRESHOLD
-    # the planner's metric and clearance margin (planner.service.plan.PlanParams)
+    # the planner's metric and clearance margin (planner.service.params.PlanParams)
     metric: str = "pf"
     clearance_margin: float = DEFAULT_MARGIN
     # the calibration set's trials (module docstring) and their sample

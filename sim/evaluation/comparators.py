@@ -33,9 +33,10 @@ import numpy as np
 from grippers import ParallelJawGripper
 from planner.package import UploadPackage
 from planner.service.collision import CollisionChecker
+from planner.service.params import RobustnessParams
 from planner.service.quality import characteristic_length, ferrari_canny
 from planner.service.rays import RayScene
-from planner.service.robustness import RobustnessParams, force_closure, probability_success
+from planner.service.robustness import force_closure, probability_success
 from sim.evaluation.calibration import calibration_report, paired_auc_difference
 from sim.evaluation.calibration_set import REPORT_STREAM, method_code
 
