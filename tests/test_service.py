@@ -352,6 +352,10 @@ def test_bad_uploads_are_refused_with_their_status_and_the_server_stays_up(servi
     got, answer, _ = post(served.url, tokens["alice"], b"x" * 10, "multipart/form-data",
                           {"Content-Length": "999999999"})
     assert got == 413 and "999999999 bytes" in answer["error"]
+    body, kind = upload(package_bytes(package) + bytes(300_000))
+    chunks = (body[k:k + 65536] for k in range(0, len(body), 65536))  # no Content-Length
+    got, answer, _ = post(served.url, tokens["alice"], chunks, kind)
+    assert got == 413 and "passed this service's limit of 400000 bytes" in answer["error"]
     got, answer, _ = post(served.url, tokens["alice"], *upload(package_bytes(package), {}),
                           {"Idempotency-Key": "no spaces allowed"})
     assert got == 400 and "Idempotency-Key" in answer["error"]
@@ -458,6 +462,31 @@ def test_the_campaign_plans_through_the_service_as_it_plans_here(service, flange
                   RunOptions(service=client(service)))
     assert here[0] == there[0]
     assert here[1].read_bytes() == there[1].read_bytes()
+
+
+def test_serve_refuses_to_start_without_a_token_or_a_data_folder(tmp_path):
+    assert_user_error(run_cli("serve", "--data", tmp_path / "data", "--port", "0"),
+                      "holds no token", "--add-token")
+    (tmp_path / "file").write_text("")
+    add_token(tmp_path / "d2", "alice")
+    assert_user_error(run_cli("serve", "--data", tmp_path / "file" / "data", "--tokens",
+                              tmp_path / "d2" / "tokens.json", "--port", "0"),
+                      "cannot keep jobs in")
+    assert_user_error(run_cli("serve", "--data", tmp_path / "d2", "--add-token", "no spaces"),
+                      "token name 'no spaces'")
+
+
+def test_a_campaign_names_its_service_and_token_file(tmp_path):
+    from sim.evaluation.campaign import read_campaign
+
+    text = '[[part]]\nname = "flange"\nfile = "builtin:flange"\nfeatures = [["bolt_circle"]]\n'
+    path = tmp_path / "c.toml"
+    path.write_text(text + '[service]\nurl = "http://127.0.0.1:8700"\ntoken_file = "t.tok"\n')
+    service = read_campaign(path).service
+    assert (service.url, service.token_file) == ("http://127.0.0.1:8700", tmp_path / "t.tok")
+    path.write_text(text + '[service]\nurl = "planner.example"\n')
+    with pytest.raises(PpgpError, match="give http://HOST:PORT"):
+        read_campaign(path)
 
 
 def test_a_token_file_must_hold_a_token(tmp_path):

@@ -50,8 +50,8 @@ def serve(data: str | os.PathLike, tokens_file: str | os.PathLike, host: str, po
     if not len(tokens):
         raise PpgpError(f"tokens file {tokens_file} holds no token: add one with "
                         "'ppgp serve --add-token NAME' first")
-    sock = bind(host, port)
     store = JobStore(data)
+    sock = bind(host, port)
     requeued = store.recover()
     runner = Runner(store, limits.workers)
     app = create_app(store, runner, tokens, limits)

@@ -32,6 +32,7 @@ import uuid
 from dataclasses import dataclass
 from pathlib import Path
 
+from planner.errors import PpgpError
 from planner.jsonio import write_bytes_atomic
 
 ACTIVE = ("queued", "running")
@@ -114,14 +115,18 @@ class JobStore:
 
     def __init__(self, folder: str | os.PathLike) -> None:
         self.folder = Path(folder)
-        for sub in ("packages", "results"):
-            (self.folder / sub).mkdir(parents=True, exist_ok=True)
+        try:
+            for sub in ("packages", "results"):
+                (self.folder / sub).mkdir(parents=True, exist_ok=True)
+            self._db = sqlite3.connect(self.folder / "jobs.sqlite", check_same_thread=False,
+                                       isolation_level=None, timeout=30.0)
+            self._db.execute("PRAGMA journal_mode=WAL")
+            self._db.execute("PRAGMA synchronous=FULL")
+            self._db.executescript(_SCHEMA)
+        except (OSError, sqlite3.Error) as err:
+            raise PpgpError(f"cannot keep jobs in {self.folder}: "
+                            f"{' '.join(str(err).split())}") from None
         self._lock = threading.RLock()
-        self._db = sqlite3.connect(self.folder / "jobs.sqlite", check_same_thread=False,
-                                   isolation_level=None, timeout=30.0)
-        self._db.execute("PRAGMA journal_mode=WAL")
-        self._db.execute("PRAGMA synchronous=FULL")
-        self._db.executescript(_SCHEMA)
 
     # ------------------------------------------------------------------------------ files
 

@@ -43,7 +43,8 @@ def read_tokens(path: str | os.PathLike) -> list[dict]:
     try:
         doc = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError) as err:
-        raise PpgpError(f"tokens file {path} cannot be read: {' '.join(str(err).split())}") from None
+        raise PpgpError(f"tokens file {path} cannot be read: "
+                        f"{' '.join(str(err).split())}") from None
     if not isinstance(doc, dict) or doc.get("format") != FORMAT or not isinstance(
             doc.get("tokens"), list):
         raise PpgpError(f"tokens file {path} is not a {FORMAT} file")
