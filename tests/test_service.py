@@ -359,6 +359,11 @@ def test_bad_uploads_are_refused_with_their_status_and_the_server_stays_up(servi
     got, answer, _ = post(served.url, tokens["alice"], *upload(package_bytes(package), {}),
                           {"Idempotency-Key": "no spaces allowed"})
     assert got == 400 and "Idempotency-Key" in answer["error"]
+    for method, path, status in (("GET", "/v1/nothing", 404), ("PUT", "/v1/health", 405)):
+        with pytest.raises(urllib.error.HTTPError) as err:
+            urllib.request.urlopen(urllib.request.Request(served.url + path, method=method),
+                                   timeout=30)
+        assert err.value.code == status and json.loads(err.value.read())["status"] == status
     assert client(service).health()["status"] == "ok"
     with urllib.request.urlopen(served.url + "/v1/openapi.json", timeout=30) as response:
         paths = json.loads(response.read())["paths"]

@@ -108,8 +108,8 @@ class ServiceClient:
     # --------------------------------------------------------------------------- HTTP
 
     def _request(self, method: str, path: str, body: bytes | None = None,
-                 headers: dict | None = None) -> tuple[bytes, dict]:
-        """(body, headers) of a successful response; ServiceError otherwise. Connection errors
+                 headers: dict | None = None) -> bytes:
+        """The body of a successful response; ServiceError otherwise. Connection errors
         are retried ``retries`` times, 429 and 503 after their Retry-After."""
         headers = {"Authorization": f"Bearer {self._token}", **(headers or {})}
         deadline = time.monotonic() + self.queue_wait
@@ -119,7 +119,7 @@ class ServiceClient:
                                              headers=headers)
             try:
                 with urllib.request.urlopen(request, timeout=self.timeout) as response:
-                    return response.read(), dict(response.headers)
+                    return response.read()
             except urllib.error.HTTPError as err:
                 status, text = err.code, err.read()
                 wait = err.headers.get("Retry-After", "")
@@ -142,8 +142,7 @@ class ServiceClient:
                 time.sleep(0.5 * 2 ** (attempt - 1))
 
     def _json(self, method: str, path: str, **kwargs) -> dict:
-        data, _ = self._request(method, path, **kwargs)
-        return json.loads(data)
+        return json.loads(self._request(method, path, **kwargs))
 
     # ------------------------------------------------------------------------ the API
 
@@ -205,7 +204,7 @@ class ServiceClient:
     def grasps(self, job_id: str, status: dict | None = None) -> bytes:
         """The grasps.json bytes of a done job, checked against its ``grasps_sha256``."""
         status = status or self.status(job_id)
-        data, _ = self._request("GET", f"/v1/plans/{job_id}/grasps")
+        data = self._request("GET", f"/v1/plans/{job_id}/grasps")
         if hashlib.sha256(data).hexdigest() != status["grasps_sha256"]:
             raise ServiceError(f"the grasps of job {job_id} arrived damaged (their sha256 is "
                                "not the job's): download them again")
