@@ -28,7 +28,13 @@ identical to the planner's collision boxes) and drives it:
   heavier fingers squeeze light parts badly (PyBullet's solver converges poorly across a
   large mass ratio). Measured on 40 planned grasps of a 22 g thin-walled part
   (gello_franka_l6): a 0.58 kg drive (0.5 m/s) lifted 18, 0.058 kg (5 m/s) 40, the bare 12 g
-  finger 37 with fingers ending 0.12 m through each other.
+  finger 37 with fingers ending 0.12 m through each other. So the drive mass is capped at
+  :data:`MAX_MASS_RATIO` times the part's mass (never below the finger's own), and a finger
+  so lightened has its joint speed clamped at :data:`FINGER_SPEED_LIMIT`
+  (``changeDynamics(maxJointVelocity=...)``), which keeps it from flying through; a part of
+  29 g or more keeps the full drive and no clamp (its trials are those of before). A steel
+  dowel pin (tm_dowel_pin, 5 mm, 2.2 g) under the 58 g drive lifted 1 of 24 grasps, the
+  fingers closing through it; with the cap, 23 (docs/physics.md "Light parts").
 - Friction: the fingers carry ``finger_friction`` from the URDF (1.0 in the presets), so the
   part's coefficient is the effective one.
 - Contacts: loaded with :func:`sim.body.load_flags` (inertia from the URDF); boxes keep their
@@ -40,6 +46,7 @@ identical to the planner's collision boxes) and drives it:
 from __future__ import annotations
 
 import hashlib
+import math
 from pathlib import Path
 
 import numpy as np
@@ -62,18 +69,30 @@ simulated drive mass (:func:`drive_mass`; module docstring for the trade-off).""
 _WRITTEN: dict[tuple[str, str], str] = {}
 
 
+FINGER_SPEED_LIMIT = 5.0
+"""m/s: the joint speed limit of a finger lightened below its drive mass (PyBullet's own is
+100 m/s): the speed the full drive mass lets a finger gain in one step at the default
+``flight_speed``; a speed, so the same at every time step and grip force."""
+
+MAX_MASS_RATIO = 2.0
+"""The simulated drive mass of a finger is at most this many times the part's mass (the
+finger's own mass is the floor): the solver's mass-ratio limit (module docstring)."""
+
+
 def drive_mass(gripper: ParallelJawGripper, time_step: float,
-               flight_speed: float = DEFAULT_FLIGHT_SPEED) -> float:
+               flight_speed: float = DEFAULT_FLIGHT_SPEED, part_mass: float = math.inf) -> float:
     """Simulated mass of each finger (kg): its own, or more, standing for the drive.
 
-    ``max(finger mass, max_grip_force * time_step / flight_speed)``: at 240 Hz and 5 m/s,
-    0.058 kg for the Franka hand (70 N, fingers of 12 g), 0.196 kg for the Robotiq 2F-85
-    (235 N), 0.017 kg for the YuMi (20 N, fingers of 5 g).
+    ``max(finger mass, min(max_grip_force * time_step / flight_speed, MAX_MASS_RATIO *
+    part_mass))``, part_mass in kg: at 240 Hz and 5 m/s and a part of 29 g or more, 0.058 kg
+    for the Franka hand (70 N, fingers of 12 g), 0.196 kg for the Robotiq 2F-85 (235 N, parts
+    of 98 g or more), 0.017 kg for the YuMi (20 N, fingers of 5 g).
     Only the closing motion notices it: the fingers are otherwise rigid on the palm, whose
     constraint carries the extra weight.
     """
     own = float(np.min(box_masses(gripper)[1:]))
-    return max(own, gripper.max_grip_force * float(time_step) / float(flight_speed))
+    drive = gripper.max_grip_force * float(time_step) / float(flight_speed)
+    return max(own, min(drive, MAX_MASS_RATIO * float(part_mass)))
 
 
 def gripper_urdf_path(gripper: ParallelJawGripper, folder: str | Path) -> str:
@@ -99,12 +118,13 @@ class GripperBody:
     opening : initial jaw opening (m)
     palm_force, gear_force : constraint force limits (N)
     finger_mass : simulated mass of each finger link (kg), None keeps the URDF's
+    speed_limit : each finger joint's speed limit (m/s), None keeps PyBullet's (100 m/s)
     """
 
     def __init__(self, client: int, gripper: ParallelJawGripper, urdf_path: str,
                  T_world_gripper, opening: float, palm_force: float = DEFAULT_PALM_FORCE,
                  gear_force: float = DEFAULT_GEAR_FORCE,
-                 finger_mass: float | None = None) -> None:
+                 finger_mass: float | None = None, speed_limit: float | None = None) -> None:
         self.client = client
         self.gripper = gripper
         self.palm_force = float(palm_force)
@@ -121,6 +141,9 @@ class GripperBody:
                                  localInertiaDiagonal=[v * scale for v in info[2]],
                                  physicsClientId=client)
         for j in (0, 1):
+            if speed_limit is not None:
+                p.changeDynamics(self.uid, j, maxJointVelocity=float(speed_limit),
+                                 physicsClientId=client)
             p.resetJointState(self.uid, j, float(opening) / 2.0, physicsClientId=client)
         self.hold = p.createConstraint(
             self.uid, -1, -1, -1, p.JOINT_FIXED, [0, 0, 0],

@@ -126,6 +126,7 @@ from sim.gripper_body import (
     DEFAULT_FLIGHT_SPEED,
     DEFAULT_GEAR_FORCE,
     DEFAULT_PALM_FORCE,
+    FINGER_SPEED_LIMIT,
     GripperBody,
     drive_mass,
     gripper_urdf_path,
@@ -466,9 +467,11 @@ def pregrasp_scene(body: PartBody, g: ParallelJawGripper, settled: dict,
     T_pre = T_grasp.copy()
     T_pre[:3, 3] -= s.approach_distance * T_grasp[:3, 2]
     opening = min(width + s.clearance, g.max_opening)
+    mass = drive_mass(g, s.time_step, s.flight_speed, body.mass)
+    light = mass < drive_mass(g, s.time_step, s.flight_speed)  # the drive capped by the part
     hand = GripperBody(world.client, g, gripper_urdf_path(g, _gripper_folder(body)), T_pre, opening,
                        palm_force=s.palm_force, gear_force=s.gear_force,
-                       finger_mass=drive_mass(g, s.time_step, s.flight_speed))
+                       finger_mass=mass, speed_limit=FINGER_SPEED_LIMIT if light else None)
     return Pregrasp(world, plane, part, hand, T_rest, T_part, T_grasp, perturbation.mu)
 
 

@@ -186,8 +186,9 @@ def _lowest_points(pose, gripper, clearance, grow=0.0):
 
 def test_a_thin_plate_lying_flat_is_grasped_near_the_fingertips_above_the_table(tmp_path):
     """A 60 x 40 x 5 mm plate: its edge contacts are at most 5 mm up, below franka's 9 mm grasp
-    depth, so the contacts slide along the pads towards the fingertips, which keep the margin
-    from the table. Without pads to slide along (pad_length 0) it has no grasp at all."""
+    depth, so the contacts slide along the pads towards the fingertips, which come down onto
+    the table plane and no lower (the clearance margin is kept from the part, not from the
+    exact table). Without pads to slide along (pad_length 0) it has no grasp at all."""
     path = tmp_path / "plate.stl"
     trimesh.creation.box((0.060, 0.040, 0.005)).export(path)
     part = load_part(path, units="m")
@@ -196,12 +197,10 @@ def test_a_thin_plate_lying_flat_is_grasped_near_the_fingertips_above_the_table(
     assert np.allclose(np.array(pose["T_table_part"])[2, :3], [0, 0, 1])  # lying flat
     assert len(pose["grasps"]) >= 10
     heights, depths = _lowest_points(pose, GRIPPER, PARAMS.clearance)
-    assert heights[:, 1:].min() >= margin - 1e-9  # the fingertips keep the margin
-    # slid no farther than needed: the boxes grown by the margin touch the table plane
-    grown, _ = _lowest_points(pose, GRIPPER, PARAMS.clearance, grow=margin)
-    np.testing.assert_allclose(grown.min(axis=1), 0.0, atol=1e-9)
+    # slid no farther than needed: the fingertips on the table plane, not in it
+    np.testing.assert_allclose(heights.min(axis=1), 0.0, atol=1e-9)
     # the contacts are on the pads (fingertip to pad_length behind it), below the plate's top
-    assert depths.min() >= 0.0 and depths.max() <= min(GRIPPER.pad_length, 0.005 - margin)
+    assert depths.min() >= 0.0 and depths.max() <= min(GRIPPER.pad_length, 0.005)
     slides = np.array([g["slide"] for g in pose["grasps"]])
     np.testing.assert_allclose(slides, GRIPPER.grasp_depth - depths.mean(axis=1), atol=1e-9)
     fixed = replace(GRIPPER, pad_length=0.0)

@@ -86,19 +86,20 @@ def test_the_margin_refuses_a_sweep_within_it_and_zero_accepts_it():
     assert _ps(*wall, QUIET, margin=0.0)[1][0] == 1.0
     assert _ps(*wall, QUIET, margin=0.002)[1][0] == 0.0
     assert _ps(*wall, QUIET, margin=0.001)[1][0] == 1.0
-    # the table: fingertips 1.5 mm above it (grasp centre at 9 + 1.5 mm); with the contacts
-    # held at the grasp depth (no pads to slide along) the margin refuses it
+    # the table is exact: the margin is not kept from it. Fingertips 1.5 mm above it (grasp
+    # centre at 9 + 1.5 mm), the contacts held at the grasp depth (no pads to slide along):
+    # free at any margin; 0.5 mm into it: refused at any margin
     low = _block(height=0.020)
-    center = np.array([[0.0, 0.0, 0.0105]])
     fixed = replace(GRIPPER, pad_length=0.0)
-    assert _ps(*low, QUIET, margin=0.0, center=center, gripper=fixed)[1][0] == 1.0
-    assert _ps(*low, QUIET, margin=0.002, center=center, gripper=fixed)[1][0] == 0.0
-    # the nominal check refuses it for the table, the planner's test
-    checker = CollisionChecker(low[0].vertices, low[0].faces, fixed, margin=0.002)
-    frames = checker.grasp_frames(center, AXIS, WIDTH, UPRIGHT)[2]
-    assert checker.check(frames, WIDTH, UPRIGHT).table_collision[0]
-    # franka's pads let it slide 0.5 mm back: free, in the nominal check and in P_S
-    assert _ps(*low, QUIET, margin=0.002, center=center)[1][0] == 1.0
+    for height, free in ((0.0105, 1.0), (0.0085, 0.0)):
+        center = np.array([[0.0, 0.0, height]])
+        for margin in (0.0, 0.002):
+            assert _ps(*low, QUIET, margin=margin, center=center, gripper=fixed)[1][0] == free
+            checker = CollisionChecker(low[0].vertices, low[0].faces, fixed, margin=margin)
+            frames = checker.grasp_frames(center, AXIS, WIDTH, UPRIGHT)[2]
+            assert checker.check(frames, WIDTH, UPRIGHT).table_collision[0] == (free == 0.0)
+    # franka's pads let the low one slide 0.5 mm back: free, in the nominal check and in P_S
+    assert _ps(*low, QUIET, margin=0.002, center=np.array([[0.0, 0.0, 0.0085]]))[1][0] == 1.0
 
 
 @pytest.fixture(scope="module")

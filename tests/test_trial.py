@@ -527,3 +527,50 @@ def test_a_grasp_at_the_end_of_a_steel_bar_fails_more_often_under_noise_than_one
     # measured 11/12 [0.65, 0.99] against 3/12 [0.09, 0.53] (the end's failures: slipped, one
     # dropped in the tug): each rate lies outside the other's 95 % interval
     assert k_end / 12 < middle[0] and k_middle / 12 > end[1], (k_middle, k_end)
+
+
+# --------------------------------------------------------- the finger drive and light parts
+
+
+def test_the_drive_mass_never_outweighs_a_light_part_by_more_than_the_ratio():
+    """The simulated finger: 70 N * (1/240 s) / (5 m/s) = 58 g on a heavy part, twice the
+    part's mass on a light one, and never lighter than the 12 g finger itself."""
+    from grippers import box_masses
+    from sim.gripper_body import MAX_MASS_RATIO, drive_mass
+
+    own = float(np.min(box_masses(FRANKA)[1:]))
+    full = FRANKA.max_grip_force * SETTINGS.time_step / SETTINGS.flight_speed
+    assert drive_mass(FRANKA, SETTINGS.time_step) == pytest.approx(full)
+    assert drive_mass(FRANKA, SETTINGS.time_step, part_mass=1.0) == pytest.approx(full)
+    assert drive_mass(FRANKA, SETTINGS.time_step, part_mass=0.02) == pytest.approx(
+        MAX_MASS_RATIO * 0.02)
+    assert drive_mass(FRANKA, SETTINGS.time_step, part_mass=0.001) == pytest.approx(own)
+
+
+@pytest.mark.shared_parts
+def test_a_steel_dowel_pin_lying_flat_is_lifted_not_closed_through(tmp_path):
+    """tm_dowel_pin (5.08 mm across, 2.2 g in steel) in its most probable pose, lying flat:
+    the planner's grasps slide along the pads towards the fingertips, and the fingers squeeze
+    the pin instead of closing through it (under the 58 g drive of a heavy part none of 24
+    lifted, the fingers ending crossed; with the drive capped at twice the part's mass 23)."""
+    from planner.owner.masking import mask_part
+    from planner.owner.stable_poses import part_stable_poses
+    from planner.owner.upload import build_package
+    from planner.service.plan import PlanParams, plan_grasps
+    from tests.conftest import shared_path
+
+    part = load_part(shared_path("tm_dowel_pin"), units="mm")
+    poses = part_stable_poses(part)
+    package = build_package(part, mask_part(part, np.zeros(len(part.mesh.faces), bool),
+                                            "delete"), poses)
+    document = plan_grasps(package, FRANKA, PlanParams(n=6, min_prob=0.02))
+    pose = max(document["poses"], key=lambda q: q["probability"])
+    assert pose["grasps"] and all(g["slide"] > 0.0 for g in pose["grasps"])
+    steel = prepare_part_body(part, cache_dir=tmp_path, density=7850.0)
+    settled = settle_pose(steel, pose["T_table_part"], SETTINGS)
+    rows = [run_trial(steel, FRANKA.to_dict(), pose["pose_id"], pose["T_table_part"], g,
+                      SETTINGS, 0, settled) for g in pose["grasps"]]
+    assert sum(r["outcome"] == "success" for r in rows) >= len(rows) - 1, \
+        [r["outcome"] for r in rows]
+    # the fingers stop on the pin (its coacd body), not through it
+    assert min(r["closed_opening"] for r in rows) > 0.004

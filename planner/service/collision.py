@@ -22,10 +22,14 @@ What is checked
   ``|d - (d . u) u| >= 0``, and 0 up to rounding when ``u`` is parallel to ``d``); the flag
   catches poses made otherwise, e.g. from a sampled theta.
 - Margin: with ``margin`` > 0 every swept box is grown by ``margin`` on each side before the
-  table and mesh tests, so the approach keeps at least ``margin`` from the masked surface and
-  the table along each box axis (a little more towards the box's edges and corners: the grown
-  box holds the ball of radius ``margin`` around every point of the box). The planner's
-  ``clearance_margin`` (:class:`planner.service.params.PlanParams`) is this ``margin``.
+  mesh tests, so the approach keeps at least ``margin`` from the masked surface along each box
+  axis (a little more towards the box's edges and corners: the grown box holds the ball of
+  radius ``margin`` around every point of the box). The table test and the slide along the
+  pads use the boxes as they are: the margin stands for the physics body's convex pieces
+  bulging past the true surface, and the simulated table is an exact plane (on shared12 every
+  physics approach collision of a bbox or hull plan at margin 0 was with the part, none with
+  the table). The planner's ``clearance_margin`` (:class:`planner.service.params.PlanParams`)
+  is this ``margin``.
 - Table: the lowest corner of each swept box, in closed form, must not be below the table
   plane z = 0 by more than ``table_tolerance`` (default 1 micrometre). The planner's poses
   come from :meth:`CollisionChecker.grasp_frames`, which first slides a gripper that would
@@ -196,8 +200,9 @@ class CollisionChecker:
         if np.any(extents <= 2.0 * box_margin):
             raise PpgpError(f"collision box_margin {box_margin} m is more than half a gripper "
                             f"box ({extents.min():.4g} m across)")
-        extents = extents - 2.0 * box_margin + 2.0 * self.margin
-        self._half = extents / 2.0  # (3, 3) swept box half-sizes
+        extents = extents - 2.0 * box_margin
+        self._table_half = extents / 2.0  # (3, 3) swept box half-sizes against the table
+        self._half = self._table_half + self.margin  # and grown by the margin, the mesh
         self._centres = transforms[:, :3, 3]  # (3, 3) swept box centres at opening 0
         self._boxes = fcl_collision_objects(extents, transforms)
         self._request = fcl.CollisionRequest(num_max_contacts=1, enable_contact=False)
@@ -258,11 +263,11 @@ class CollisionChecker:
 
         Each pose starts as :func:`~planner.service.gripper_pose.gripper_frames` with the
         approach of :func:`~planner.service.gripper_pose.approach_for_pose`: the contacts'
-        midpoint at the frame origin, ``grasp_depth`` behind the fingertips. Where the boxes
-        (swept, grown by the margin) then reach below the table by more than the table
-        tolerance, the gripper is moved back along its approach (-z) by the least distance
-        ``s`` that lifts their lowest corner onto the table plane: the fingertips then clear
-        the table by the margin and the contacts sit ``grasp_depth - s`` behind them. ``s``
+        midpoint at the frame origin, ``grasp_depth`` behind the fingertips. Where the swept
+        boxes then reach below the table by more than the table tolerance, the gripper is
+        moved back along its approach (-z) by the least distance ``s`` that lifts their
+        lowest corner onto the table plane: the fingertips then touch the table plane and the
+        contacts sit ``grasp_depth - s`` behind them. ``s``
         may be at most ``gripper.tip_slide`` (the contacts stay on the pads); a grasp that
         needs more, or whose approach is horizontal (sliding cannot lift it), keeps ``s = 0``
         and fails the table test as before. A grasp that clears the table is not moved.
@@ -295,13 +300,14 @@ class CollisionChecker:
         return np.einsum("nij,nkj->nki", T[:, :3, :3], centres_g) + T[:, None, :3, 3]
 
     def _lowest(self, R: np.ndarray, centres: np.ndarray, T_table_part: np.ndarray) -> np.ndarray:
-        """(n,) height (m) of the lowest corner of the swept, grown boxes above the table
-        plane, in closed form: per box, centre z - sum_j |R_table_box[2, j]| h_j.
+        """(n,) height (m) of the lowest corner of the swept boxes (not grown by the margin)
+        above the table plane, in closed form: per box, centre z - sum_j |R_table_box[2, j]|
+        h_j.
 
         R : (n, 3, 3) gripper rotations; centres : (n, 3, 3) box centres (part frame)."""
         up = T_table_part[2, :3]
         box_z = centres @ up + T_table_part[2, 3]
-        return (box_z - np.abs(np.einsum("i,nij->nj", up, R)) @ self._half.T).min(axis=1)
+        return (box_z - np.abs(np.einsum("i,nij->nj", up, R)) @ self._table_half.T).min(axis=1)
 
     def _edges_cross(self, R: np.ndarray, centres: np.ndarray, near: np.ndarray) -> np.ndarray:
         """(n,) bool: an edge of a flagged box crosses the mesh surface (Embree rays).

@@ -30,13 +30,12 @@ DEFAULT_CLEARANCE = 0.01
 """Extra jaw opening over the grasp width (m), split evenly between the two fingers."""
 
 DEFAULT_MARGIN = 0.0
-"""How far (m) the grown gripper boxes keep the approach from the masked surface and the
-table in planning (``--clearance-margin``). The physics body's convex pieces bulge 0.4-2.4 mm
-past the true surface, which argues for about 2 mm. Grasps slide along the pads to keep the
-margin from the table (:meth:`CollisionChecker.grasp_frames`), but the margin beside the part
-still costs whole parts at 2 mm: ariac_gear (78.4 mm across its teeth, 0.8 mm of standoff
-per side in franka's 80 mm stroke) and the most probable pose of tm_octagonal_pocket_bracket
-(bbox, hull) get none, so the default stays 0 (docs/method.md)."""
+"""How far (m) the grown gripper boxes keep the approach from the masked surface in planning
+(``--clearance-margin``; the table is an exact plane in physics too, so the margin is not kept
+from it: :mod:`planner.service.collision`). The physics body's convex pieces bulge 0.4-2.4 mm
+past the true surface, which argues for about 2 mm; beside the part the margin costs grasps
+(ariac_gear, 78.4 mm across its teeth, has 0.8 mm of standoff per side in franka's 80 mm
+stroke), so the default stays 0 until shared12 measures it (docs/method.md)."""
 
 OBJECT_NOISE = {"pf": "isotropic", "ps": "in_plane"}
 """The object noise model of each metric: P_F perturbs the object in 3-D about its centre of
@@ -105,7 +104,8 @@ class PlanParams:
     backoff : float, approach distance checked for collisions (m)
     clearance : float, jaw opening beyond the grasp width (m)
     clearance_margin : float >= 0, how far the swept gripper boxes keep from the masked surface
-        and the table (m), in the nominal check and in P_S (each box grown by it on every side)
+        (m), in the nominal check and in P_S (each box grown by it on every side; not from the
+        table)
     seed : int >= 0
     robustness : RobustnessParams (samples, mu, sigmas)
     """

@@ -57,7 +57,7 @@ A sample succeeds when the jaws close along ``u' = R' e_y`` from ``c'`` in
 force closure on public surface (the P_F test above, at ``mu'``) AND the gripper at ``(R',
 c')``, at the nominal jaw opening, passes :meth:`CollisionChecker.check
 <planner.service.collision.CollisionChecker.check>` for the pose: approach from above, swept
-boxes (grown by the clearance margin) above the table and free of the masked mesh. The
+boxes above the table and, grown by the clearance margin, free of the masked mesh. The
 collision test runs only on the samples in force closure. :func:`probability_success` returns
 both fractions of the same samples, so ``p_s <= p_f`` for every grasp by construction; with
 every sigma 0 each sample is the nominal grasp exactly, so P_S is 1 or 0, the nominal check.

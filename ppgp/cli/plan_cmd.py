@@ -36,8 +36,8 @@ def gripper_option(func):
                    "stable pose's in-plane noise (records p_f and p_s from the same samples).")
 @click.option("--clearance-margin", type=float, default=DEFAULTS.clearance_margin,
               show_default=True,
-              help="Distance (m) the swept gripper boxes keep from the masked part and the "
-                   "table, in the collision check and in P_S.")
+              help="Distance (m) the swept gripper boxes keep from the masked part (not the "
+                   "table), in the collision check and in P_S.")
 @click.option("--eps", type=float, default=DEFAULTS.eps, show_default=True,
               help="Subdivide until no edge is longer than this (m).")
 @click.option("--samples", type=int, default=DEFAULTS.robustness.samples, show_default=True,
