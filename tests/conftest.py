@@ -6,12 +6,17 @@ marker (``@pytest.mark.shared_parts``, or :func:`shared_param` for one parameter
 corpus they skip with one line naming the missing folder, and every other test runs.
 ``PPGP_REQUIRE_SHARED_PARTS=1`` (set by ``.ci/run``) makes a missing corpus an error instead,
 so CI cannot pass by skipping them.
+
+Tests marked ``browser`` drive a page in headless Chromium (Debian's ``chromium``, found on the
+PATH as :data:`BROWSER`); without it they skip with one line, and ``PPGP_REQUIRE_BROWSER=1``
+(also set by ``.ci/run``, which installs Chromium when missing) makes that an error.
 """
 
 from __future__ import annotations
 
 import csv
 import os
+import shutil
 from pathlib import Path
 
 import pytest
@@ -50,6 +55,12 @@ def _missing_corpus() -> str | None:
 
 MISSING = _missing_corpus()
 
+BROWSER = shutil.which("chromium") or shutil.which("chromium-browser")
+"""The headless browser of the ``browser`` tests, or None."""
+BROWSER_ENV = "PPGP_REQUIRE_BROWSER"
+NO_BROWSER = ("no Chromium on the PATH for the browser tests: apt-get install chromium"
+              if BROWSER is None else None)
+
 
 def shared_param(*values, **kwargs):
     """``pytest.param(*values, **kwargs)`` marked ``shared_parts``: one parametrization case
@@ -72,6 +83,8 @@ def shared_path(name: str) -> Path:
 def pytest_configure(config) -> None:
     if MISSING and os.environ.get(REQUIRE_ENV) == "1":
         raise pytest.UsageError(f"{REQUIRE_ENV}=1 and {MISSING}")
+    if NO_BROWSER and os.environ.get(BROWSER_ENV) == "1":
+        raise pytest.UsageError(f"{BROWSER_ENV}=1 and {NO_BROWSER}")
 
 
 LONGEST_FIRST = ("test_evaluate.py", "test_privacy_end_to_end.py", "test_simulate.py",
@@ -87,14 +100,16 @@ with one of them alone on a long file."""
 def pytest_collection_modifyitems(config, items) -> None:
     """The files of :data:`LONGEST_FIRST` first (the others keep their order); without the
     corpus, the tests marked ``shared_parts`` skip with :data:`MISSING` (ahead of any other
-    skip mark, e.g. pytest's for an empty parameter set)."""
+    skip mark, e.g. pytest's for an empty parameter set), and without Chromium those marked
+    ``browser`` with :data:`NO_BROWSER`."""
     rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
     items.sort(key=lambda item: rank.get(item.path.name, len(rank)))
-    if MISSING:
-        skip = pytest.mark.skip(reason=MISSING)
-        for item in items:
-            if item.get_closest_marker(MARKER):
-                item.add_marker(skip, append=False)
+    for missing, marker in ((MISSING, MARKER), (NO_BROWSER, "browser")):
+        if missing:
+            skip = pytest.mark.skip(reason=missing)
+            for item in items:
+                if item.get_closest_marker(marker):
+                    item.add_marker(skip, append=False)
 
 
 def pytest_terminal_summary(terminalreporter, exitstatus, config) -> None:

@@ -2,9 +2,10 @@
 
 The paper's labelling tool marks a triangle private when it "projects within" a box the user
 drags over the part; ``gamma`` = Area(private) / Area(mesh) measures the degree of privacy.
-Here a label is made from selectors, combined by union; no selector means nothing is private
-(the unmasked baseline), and a selector that selects no face is an error naming the part's
-file-frame bounding box (a box in the wrong units would otherwise send the part unmasked).
+Here a label is made from selectors, combined by union (less the ``remove`` ones, below); no
+selector means nothing is private (the unmasked baseline), and a selector that selects no face
+is an error naming the part's file-frame bounding box (a box in the wrong units would otherwise
+send the part unmasked).
 Faces are those of ``part.mesh`` as :func:`load_part` makes them (after its repairs), in its
 order.
 
@@ -39,6 +40,11 @@ canonical record, the form kept in :class:`Labels` and in labels.json):
   to its centroid (embree, through trimesh) first hits that triangle, or hits something no
   nearer than the centroid less 1e-4 of the bounding-sphere radius, or nothing.
   :func:`select_rect` is the same rule for any :class:`Camera` (the browser tool's).
+
+Any selector may carry ``"remove": true`` (the browser tool's "remove from the label"): the
+faces it picks are taken out of those the selectors before it made private, instead of added,
+so the order of selectors matters once one removes. The canonical record keeps the key only
+when it is true: labels without removal read and write as before.
 
 :func:`read_labels` validates a labels.json fully and refuses labels made for another part
 (the ``part_sha256`` of :func:`load_part`); :func:`check_nested` checks that a sequence of
@@ -350,7 +356,11 @@ def normalize_selector(selector: Mapping) -> dict:
     if kind not in _KINDS:
         raise PpgpError(f"unknown selector {selector!r}: the kind must be one of "
                         f"{', '.join(SELECTOR_KINDS)}")
-    return _KINDS[kind].normalize(selector)
+    remove = selector.get("remove", False)
+    if not isinstance(remove, bool):
+        raise PpgpError(f"selector remove must be true or false, got {remove!r}")
+    record = _KINDS[kind].normalize(selector)
+    return {**record, "remove": True} if remove else record
 
 
 def select(part: Part, selector: Mapping) -> np.ndarray:
@@ -472,7 +482,9 @@ def _selects_nothing(part: Part, record: dict, name: str) -> PpgpError:
 
 def labels_from_masks(part: Part, selectors: Sequence[Mapping], masks: Sequence[np.ndarray],
                       names: Sequence[str] | None = None) -> Labels:
-    """Labels from selectors and the (F,) bool faces each picked (their union is private).
+    """Labels from selectors and the (F,) bool faces each picked: in order, each selector's
+    faces become private, or public again for a ``remove`` selector (without removal: the
+    union).
 
     names : what to call each selector in an error (default ``selector 1 (box)``, ...)
     Raises PpgpError if a selector picked no face: a selector that selects nothing (a box in
@@ -488,13 +500,17 @@ def labels_from_masks(part: Part, selectors: Sequence[Mapping], masks: Sequence[
         mask = np.asarray(mask, dtype=bool).reshape(count)
         if not mask.any():
             raise _selects_nothing(part, record, name)
-        private |= mask
+        if record.get("remove"):
+            private &= ~mask
+        else:
+            private |= mask
     return Labels(part.sha256, private, records, gamma_of(part, private))
 
 
 def make_labels(part: Part, selectors: Sequence[Mapping],
                 names: Sequence[str] | None = None) -> Labels:
-    """Labels of ``part`` from selector dicts (union); no selector: nothing private, gamma 0.
+    """Labels of ``part`` from selector dicts (union, less ``remove`` selectors); no
+    selector: nothing private, gamma 0.
 
     PpgpError if any selector selects no face (see :func:`labels_from_masks`).
     """

@@ -133,8 +133,8 @@ def _guard(part: Part, private: np.ndarray, out: MaskedMesh) -> None:
             raise PrivacyLeak(f"masking {part.name}: a private-only vertex is in the output")
 
 
-def _area(vertices: np.ndarray, faces: np.ndarray) -> float:
-    """Total area (m^2) of (F, 3) faces over (V, 3) vertices."""
+def surface_area(vertices: np.ndarray, faces: np.ndarray) -> float:
+    """Total area of (F, 3) faces over (V, 3) vertices, in the square of their unit (m^2 here)."""
     corners = vertices[faces]
     cross = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
     return float(np.linalg.norm(cross, axis=1).sum() / 2)
@@ -174,7 +174,8 @@ def mask_part(part: Part, private: np.ndarray, method: str) -> MaskedPart:
     _guard(part, private, out)
     if not part.watertight:
         notes.insert(0, f"{part.name} is not watertight (an open mesh)")
-    swallowed = 1.0 - _area(out.vertices, out.faces[public]) / _area(vertices, faces[~private])
+    swallowed = 1.0 - (surface_area(out.vertices, out.faces[public])
+                       / surface_area(vertices, faces[~private]))
     if swallowed > SWALLOWED_NOTE:
         notes.append(f"the {method} replacements swallow {100 * swallowed:.1f} % of the public "
                      "surface (no grasp contacts there)")

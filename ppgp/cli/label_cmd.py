@@ -7,6 +7,7 @@ view camera, the rectangle's coordinates) are those of :mod:`planner.owner.label
 
 from __future__ import annotations
 
+import json
 import math
 
 import click
@@ -23,6 +24,7 @@ from planner.owner.labels import (
     read_labels,
     select,
 )
+from planner.owner.part import DEFAULT_MAX_FACES
 from ppgp.cli.app import say
 from ppgp.cli.options import PART_HELP, open_part, part_options
 
@@ -39,10 +41,42 @@ those whose centroid the camera sees. A selector that selects no triangle is an 
 gives the part's bounding box in the file frame ('ppgp inspect PART' shows it too). --preview
 draws the label before anything is masked.
 
+--selectors FILE adds the selectors of a labels.json (one --gui saved, say), in their order,
+after the others: 'ppgp label PART --selectors labels.json -o again.json' remakes labels.json.
+
+--gui opens the browser tool instead (docs/labelling.md): a page on http://HOST:PORT (loopback
+unless --host says otherwise) where a shift-drag box over the part selects, Accept adds to the
+label, and Save writes -o (default labels.json) with each box as the --view/--rect selector of
+the camera it was drawn in; it prints the command line that makes the same file. It starts
+from any selectors given; closing it without Save writes nothing.
+
 {PART_HELP}"""
 
 
-def _selectors(boxes, spheres, face_files, features, views, rects, visible_only, fov, aspect):
+def _file_selectors(path: str) -> list[dict]:
+    """The canonical selector records of a labels.json (or of a JSON list of selectors)."""
+    try:
+        with open(path) as fh:
+            document = json.load(fh)
+    except OSError as err:
+        raise PpgpError(f"cannot read --selectors {path}: {err.strerror or err}") from None
+    except json.JSONDecodeError as err:
+        raise PpgpError(f"--selectors {path} is not valid JSON: {err.msg} (line {err.lineno} "
+                        f"column {err.colno})") from None
+    selectors = document.get("selectors") if isinstance(document, dict) else document
+    if not isinstance(selectors, list):
+        raise PpgpError(f"--selectors {path}: give a labels.json or a JSON list of selectors")
+    records = []
+    for number, selector in enumerate(selectors, start=1):
+        try:
+            records.append(normalize_selector(selector))
+        except PpgpError as err:
+            raise PpgpError(f"--selectors {path}: selector {number}: {err}") from None
+    return records
+
+
+def _selectors(boxes, spheres, face_files, features, views, rects, visible_only, fov, aspect,
+               selector_files):
     """Canonical selector records from the command-line options, in the order of --help, and
     the name of each on the command line (``--box 2``, ``--feature bore``, ...)."""
     if len(views) != len(rects):
@@ -62,7 +96,12 @@ def _selectors(boxes, spheres, face_files, features, views, rects, visible_only,
     names += [f"--faces {f}" for f in face_files]
     names += [f"--feature {n}" for n in features]
     names += [f"--view {k} with --rect {k}" for k in range(1, len(views) + 1)]
-    return [normalize_selector(s) for s in selectors], names
+    records = [normalize_selector(s) for s in selectors]
+    for path in selector_files:
+        more = _file_selectors(path)
+        records += more
+        names += [f"selector {k} of --selectors {path}" for k in range(1, len(more) + 1)]
+    return records, names
 
 
 def _describe(record: dict) -> str:
@@ -70,6 +109,8 @@ def _describe(record: dict) -> str:
     def numbers(values):
         return " ".join(f"{v:g}" for v in values)
 
+    if record.get("remove"):
+        return "remove " + _describe({k: v for k, v in record.items() if k != "remove"})
     kind = record["kind"]
     if kind == "box":
         return f"box {numbers(record['min'])} .. {numbers(record['max'])}"
@@ -107,8 +148,17 @@ def _describe(record: dict) -> str:
               help="Vertical field of view of the --view camera, degrees (viser's default).")
 @click.option("--aspect", type=click.FloatRange(0.0, min_open=True), default=1.0,
               show_default=True, help="Width / height of the --view screen.")
-@click.option("-o", "--output", type=click.Path(dir_okay=False), required=True,
-              help="Where to write labels.json (format ppgp.labels/1, see docs/formats.md).")
+@click.option("--selectors", "selector_files", type=click.Path(dir_okay=False), multiple=True,
+              metavar="FILE", help="Also the selectors of this labels.json (or JSON list), "
+                                   "in order.")
+@click.option("-o", "--output", type=click.Path(dir_okay=False), default=None,
+              help="Where to write labels.json (format ppgp.labels/1, see docs/formats.md); "
+                   "required unless --gui (default labels.json there).")
+@click.option("--gui", is_flag=True, help="Label in the browser (see above).")
+@click.option("--host", default="127.0.0.1", show_default=True,
+              help="With --gui: the address to serve on (loopback: this machine only).")
+@click.option("--port", type=click.IntRange(1, 65535), default=None,
+              help="With --gui: the port to serve on  [default: 8080 or the next free one].")
 @click.option("--preview", type=click.Path(dir_okay=False), default=None, metavar="PNG",
               help="Also write a PNG of the part, private faces red and public grey: each "
                    "--view with its --rect (up to four), then iso views.")
@@ -116,15 +166,29 @@ def _describe(record: dict) -> str:
               metavar="MESH", help="Also write the part (file frame and units) with a colour "
                                    "per face, private red and public grey (.ply or .glb).")
 def label_command(part, units, max_faces, boxes, spheres, face_files, features, views, rects,
-                  visible_only, fov, aspect, output, preview, preview_mesh):
+                  visible_only, fov, aspect, selector_files, output, gui, host, port, preview,
+                  preview_mesh):
+    if gui and (preview is not None or preview_mesh is not None):
+        raise PpgpError("--preview and --preview-mesh do not apply with --gui: the page shows "
+                        "the label")
+    if not gui and (host != "127.0.0.1" or port is not None):
+        raise PpgpError("--host and --port go with --gui")
+    if output is None and not gui:
+        raise PpgpError("give -o labels.json (where to write the labels)")
     if preview is not None and not preview.lower().endswith(".png"):
         raise PpgpError(f"--preview {preview!r}: give a file name ending in .png")
     mesh_type = check_mesh_suffix(preview_mesh) if preview_mesh is not None else None
     selectors, names = _selectors(boxes, spheres, face_files, features, views, rects,
-                                  visible_only, fov, aspect)
+                                  visible_only, fov, aspect, selector_files)
     loaded = open_part(part, units, max_faces)
     masks = [select(loaded, s) for s in selectors]
     labels = labels_from_masks(loaded, selectors, masks, names)
+    if gui:
+        options = (("--units", units) if units != "auto" else ()) + (
+            ("--max-faces", str(max_faces)) if max_faces != DEFAULT_MAX_FACES else ())
+        _label_in_browser(loaded, tuple(selectors), output or "labels.json", part, options,
+                          host, port)
+        return
     pictures = []
     if preview is not None:
         pictures.append((preview, preview_png(loaded, labels)))
@@ -143,6 +207,24 @@ def label_command(part, units, max_faces, boxes, spheres, face_files, features, 
     say(f"{labels.count} of {total} faces private, gamma = {labels.gamma:.4f} -> {output}")
     for path, _ in pictures:
         say(f"preview -> {path}")
+
+
+def _label_in_browser(loaded, selectors, output, part_arg, options, host, port):
+    """Run the browser tool until Ctrl-C (or SIGTERM); only its Save writes ``output``."""
+    import signal
+    import threading
+
+    from planner.owner.label_gui import LabelSession, serve
+
+    stop = threading.Event()
+    previous = signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    try:
+        serve(LabelSession(loaded, selectors), output, part_arg, options, host, port, say, stop)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    say("labelling stopped")
 
 
 @click.command("nested", help="Check that labels of PART are nested: each file's private faces "
