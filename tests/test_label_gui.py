@@ -242,6 +242,15 @@ def _blue(image: np.ndarray) -> np.ndarray:
     return (b > r + 60) & (b > g + 40)
 
 
+def _hub_box(camera, part) -> tuple[int, int, int, int]:
+    """A box over the front of the flange's hub (for the picture of the docs)."""
+    front = part.to_file_frame(part.mesh.vertices)
+    front = front[(np.hypot(front[:, 0], front[:, 1]) < 0.031) & (front[:, 2] > 0.021)]
+    corner = _pixels(camera.project(front)[0])
+    (x0, y0), (x1, y1) = corner.min(axis=0), corner.max(axis=0)
+    return int(x0 + 0.55 * (x1 - x0)), int(y0 + 0.5 * (y1 - y0)), int(x1) + 6, int(y1) + 6
+
+
 def _cli_labels(tmp_path: Path, name: str, boxes) -> bytes:
     args = ["label", "builtin:flange"]
     for box in boxes:
@@ -271,7 +280,7 @@ def test_label_the_bolt_circle_in_the_browser(flange, tmp_path):
 
     port = _free_port()
     output = tmp_path / "labels.json"
-    server = _Server("builtin:flange", "--port", str(port), "-o", str(output), cwd=tmp_path)
+    server = _Server("builtin:flange", "--port", str(port), "-o", output.name, cwd=tmp_path)
     try:
         with sync_playwright() as playwright:
             browser = playwright.chromium.launch(
@@ -286,7 +295,7 @@ def test_label_the_bolt_circle_in_the_browser(flange, tmp_path):
                 0, 0, WIDTH, HEIGHT)
             page.get_by_label("Azimuth").fill(str(AZIMUTH))
             page.get_by_label("Elevation").fill(str(ELEVATION))
-            page.get_by_role("button", name="Set", exact=True).click()
+            page.get_by_role("button", name="Set", exact=True).click(force=True)
             page.get_by_text("View: azimuth 30.000, elevation 60.000").wait_for()
 
             _drag(page, first)
@@ -295,7 +304,7 @@ def test_label_the_bolt_circle_in_the_browser(flange, tmp_path):
             page.get_by_role("button", name="Accept").click()
             page.get_by_text(f"{int(label1.sum())} of {len(label1)} faces private").wait_for()
             page.get_by_role("button", name="Save").click()
-            page.get_by_text("Saved").wait_for()
+            page.get_by_text(f"Saved {int(label1.sum())} private faces").wait_for()
             saved_first = output.read_bytes()
 
             _drag(page, second)
@@ -303,8 +312,6 @@ def test_label_the_bolt_circle_in_the_browser(flange, tmp_path):
             page.get_by_role("button", name="Accept").click()
             both = int((label1 | extra).sum())
             page.get_by_text(f"{both} of {len(label1)} faces private").wait_for()
-            if os.environ.get("PPGP_LABEL_GUI_SCREENSHOT"):
-                page.screenshot(path=os.environ["PPGP_LABEL_GUI_SCREENSHOT"])
             page.get_by_role("button", name="Save").click()
             page.get_by_text(f"Saved {both} private faces").wait_for()
             saved_both = output.read_bytes()
@@ -314,6 +321,19 @@ def test_label_the_bolt_circle_in_the_browser(flange, tmp_path):
             page.get_by_role("button", name="Save").click()
             page.get_by_text(f"Saved {int(label1.sum())} private faces").wait_for()
             saved_undone = output.read_bytes()
+
+            page.get_by_role("button", name="Clear").click()
+            page.get_by_text(f"0 of {len(label1)} faces private").wait_for()
+            page.get_by_role("button", name="Select feature").click()  # bolt_circle, the first
+            page.get_by_text(f"Selection (blue): {len(bolts)} faces").wait_for()
+            page.get_by_role("button", name="Accept").click()
+            page.get_by_text(f"{len(bolts)} of {len(label1)} faces private").wait_for()
+            if os.environ.get("PPGP_LABEL_GUI_SCREENSHOT"):  # the picture of the docs
+                _drag(page, _hub_box(camera, flange))
+                page.get_by_text("Selection (blue)").wait_for()
+                page.locator(".mantine-Notification-root button").first.click()
+                page.get_by_text("Software WebGL").wait_for(state="hidden")
+                page.screenshot(path=os.environ["PPGP_LABEL_GUI_SCREENSHOT"])
             browser.close()
     finally:
         status = server.stop()

@@ -363,15 +363,16 @@ class LabelPage:
         scene = server.scene
         scene.set_up_direction("+z")
         scene.configure_default_lights(cast_shadow=False)  # shadows cost much, show little
+        scene.configure_environment_map(None)  # software WebGL draws a frame a second with it
         self.part_node = scene.add_mesh_simple(
             "/part", shown_vertices, shown_faces, color=_rgb255(PUBLIC_RGB), side="double",
             cast_shadow=False, receive_shadow=False)
         self.overlays: dict[str, object] = {}
         self._gui(part, len(shown_faces))
+        self.started: set[int] = set()  # clients whose camera went to START_VIEW
         start = view_camera(part, *START_VIEW)
         server.initial_camera.position = tuple(start.position)
         server.initial_camera.look_at = tuple(start.look_at)
-        server.initial_camera.up = (0.0, 0.0, 1.0)
         server.on_client_connect(self._connect)
         scene.on_rect_select(modifier="shift")(self._rect)
         self._refresh()
@@ -431,6 +432,11 @@ class LabelPage:
         offset = camera.position - camera.look_at
         azimuth = math.degrees(math.atan2(offset[1], offset[0]))
         elevation = math.degrees(math.atan2(offset[2], math.hypot(offset[0], offset[1])))
+        if camera.client.client_id not in self.started:  # to START_VIEW before anything else
+            if max(abs(azimuth - START_VIEW[0]), abs(elevation - START_VIEW[1])) < 1e-6:
+                self.started.add(camera.client.client_id)
+            else:
+                azimuth, elevation = START_VIEW
         target = view_camera(self.session.part, azimuth, elevation, DEFAULT_FOV_Y, camera.aspect)
         distance = float(np.linalg.norm(target.position - target.look_at))
         if not math.isclose(camera.min_orbit_distance, distance, rel_tol=1e-12):
