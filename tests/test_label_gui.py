@@ -115,14 +115,13 @@ def test_session_selections_are_the_view_selectors_and_remove_takes_faces_out(fl
     session.propose(first)
     assert session.labels.count == 0  # pending until accepted
     assert session.accept()
-    np.testing.assert_array_equal(
-        session.labels.private, select_view(flange, AZIMUTH, ELEVATION, [0.2, 0.2, 0.6, 0.7],
-                                            aspect=1.5))
+    first_faces = select_view(flange, AZIMUTH, ELEVATION, [0.2, 0.2, 0.6, 0.7], aspect=1.5)
+    np.testing.assert_array_equal(session.labels.private, first_faces)
     cut = session.view_record(camera, [0.3, 0.3, 0.45, 0.5], False, True)
     session.propose(cut)
     assert session.accept()
     inner = select_view(flange, AZIMUTH, ELEVATION, [0.3, 0.3, 0.45, 0.5], aspect=1.5)
-    expected = select_view(flange, AZIMUTH, ELEVATION, [0.2, 0.2, 0.6, 0.7], aspect=1.5) & ~inner
+    expected = first_faces & ~inner
     assert inner.any() and (session.labels.private & inner).sum() == 0
     np.testing.assert_array_equal(session.labels.private, expected)
     # the saved file is remade byte for byte by the command line from its own selectors
@@ -135,6 +134,10 @@ def test_session_selections_are_the_view_selectors_and_remove_takes_faces_out(fl
     assert (tmp_path / "cli.json").read_bytes() == saved.read_bytes()
     assert session.undo() and session.undo() and not session.undo()
     assert session.labels.count == 0
+    seen = session.propose(session.view_record(camera, [0.2, 0.2, 0.6, 0.7], True, False))
+    np.testing.assert_array_equal(seen.faces, select_view(
+        flange, AZIMUTH, ELEVATION, [0.2, 0.2, 0.6, 0.7], visible_only=True, aspect=1.5))
+    assert 0 < seen.faces.sum() < first_faces.sum()  # the far side is hidden
 
 
 def test_a_camera_off_the_view_orbit_is_refused(flange):

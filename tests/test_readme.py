@@ -26,11 +26,15 @@ def test_quick_start_is_two_commands_and_ci_runs_them():
 
 
 def test_constraints_pin_every_requirement():
-    """Every dependency in pyproject.toml (and the test extra) has a tested version pinned."""
+    """Every dependency in pyproject.toml (and its extras) has a tested version pinned; the
+    test extra takes in the others (``ppgp[gui]``), so the README's install gets them all."""
     import tomllib
 
     project = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]
-    wanted = project["dependencies"] + project["optional-dependencies"]["test"]
+    extras = project["optional-dependencies"]
+    assert set(extras["test"]) >= {f"ppgp[{name}]" for name in extras if name != "test"}
+    wanted = project["dependencies"] + [r for group in extras.values() for r in group
+                                        if not r.startswith("ppgp[")]
     pinned = {}
     for line in (REPO / "constraints.txt").read_text().splitlines():
         if line and not line.startswith("#"):
