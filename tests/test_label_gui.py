@@ -245,6 +245,18 @@ def _blue(image: np.ndarray) -> np.ndarray:
     return (b > r + 60) & (b > g + 40)
 
 
+def _press(page, button: str, shows: str) -> None:
+    """Click a button of the page, then wait until the page shows ``shows``."""
+    page.get_by_role("button", name=button, exact=True).click()
+    page.get_by_text(shows).wait_for()
+
+
+def _save(page, output: Path, count: int) -> bytes:
+    """Press Save and return the bytes it wrote to ``output`` (``count`` private faces)."""
+    _press(page, "Save", f"Saved {count} private faces")
+    return output.read_bytes()
+
+
 def _hub_box(camera, part) -> tuple[int, int, int, int]:
     """A box over the front of the flange's hub (for the picture of the docs)."""
     front = part.to_file_frame(part.mesh.vertices)
@@ -280,6 +292,7 @@ def test_label_the_bolt_circle_in_the_browser(flange, tmp_path):
     label1 = select_view(flange, AZIMUTH, ELEVATION, _rect(first), aspect=aspect)
     extra = select_view(flange, AZIMUTH, ELEVATION, _rect(second), aspect=aspect)
     assert (extra & ~label1).any()  # the second box adds faces
+    count, both, total = int(label1.sum()), int((label1 | extra).sum()), len(label1)
 
     port = _free_port()
     output = tmp_path / "labels.json"
@@ -302,35 +315,22 @@ def test_label_the_bolt_circle_in_the_browser(flange, tmp_path):
             page.get_by_text("View: azimuth 30.000, elevation 60.000").wait_for()
 
             _drag(page, first)
-            page.get_by_text(f"Selection (blue): {int(label1.sum())} faces").wait_for()
+            page.get_by_text(f"Selection (blue): {count} faces").wait_for()
             shot = page.screenshot()
-            page.get_by_role("button", name="Accept").click()
-            page.get_by_text(f"{int(label1.sum())} of {len(label1)} faces private").wait_for()
-            page.get_by_role("button", name="Save").click()
-            page.get_by_text(f"Saved {int(label1.sum())} private faces").wait_for()
-            saved_first = output.read_bytes()
+            _press(page, "Accept", f"{count} of {total} faces private")
+            saved_first = _save(page, output, count)
 
             _drag(page, second)
             page.get_by_text("Selection (blue)").wait_for()
-            page.get_by_role("button", name="Accept").click()
-            both = int((label1 | extra).sum())
-            page.get_by_text(f"{both} of {len(label1)} faces private").wait_for()
-            page.get_by_role("button", name="Save").click()
-            page.get_by_text(f"Saved {both} private faces").wait_for()
-            saved_both = output.read_bytes()
+            _press(page, "Accept", f"{both} of {total} faces private")
+            saved_both = _save(page, output, both)
+            _press(page, "Undo", f"{count} of {total} faces private")
+            saved_undone = _save(page, output, count)
 
-            page.get_by_role("button", name="Undo").click()
-            page.get_by_text(f"{int(label1.sum())} of {len(label1)} faces private").wait_for()
-            page.get_by_role("button", name="Save").click()
-            page.get_by_text(f"Saved {int(label1.sum())} private faces").wait_for()
-            saved_undone = output.read_bytes()
-
-            page.get_by_role("button", name="Clear").click()
-            page.get_by_text(f"0 of {len(label1)} faces private").wait_for()
-            page.get_by_role("button", name="Select feature").click()  # bolt_circle, the first
-            page.get_by_text(f"Selection (blue): {len(bolts)} faces").wait_for()
-            page.get_by_role("button", name="Accept").click()
-            page.get_by_text(f"{len(bolts)} of {len(label1)} faces private").wait_for()
+            _press(page, "Clear", f"0 of {total} faces private")
+            # the first of the flange's features, bolt_circle
+            _press(page, "Select feature", f"Selection (blue): {len(bolts)} faces")
+            _press(page, "Accept", f"{len(bolts)} of {total} faces private")
             if os.environ.get("PPGP_LABEL_GUI_SCREENSHOT"):  # the picture of the docs
                 _drag(page, _hub_box(camera, flange))
                 page.get_by_text("Selection (blue)").wait_for()

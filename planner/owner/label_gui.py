@@ -402,6 +402,8 @@ class LabelPage:
             self.show.on_update(lambda _: self._refresh())
         gui.add_button("Save", color="green").on_click(self._save)
         self.saved = gui.add_markdown(f"Nothing saved yet (Save writes {self.output}).")
+        self.saved_as: bytes | None = None  # the private flags last saved
+        self.saved_text = ""
 
     # ---- camera ----------------------------------------------------------------------------
 
@@ -497,8 +499,10 @@ class LabelPage:
         self.say(f"saved {labels.count} of {len(labels.private)} faces private, gamma = "
                  f"{labels.gamma:.4f} -> {self.output}")
         self.say(f"the same from the command line: {command}")
-        self.saved.content = (f"Saved {labels.count} private faces, gamma = "
-                              f"{labels.gamma:.4f} -> `{self.output}`")
+        self.saved_as = labels.private.tobytes()
+        self.saved_text = (f"Saved {labels.count} private faces, gamma = {labels.gamma:.4f} "
+                           f"-> `{self.output}`")
+        self._refresh()
 
     # ---- drawing ---------------------------------------------------------------------------
 
@@ -554,6 +558,10 @@ class LabelPage:
                 if problem is not None:
                     self.part_node.visible = True
             self.figures.content = session.figures()
+            if self.saved_as is not None:
+                changed = session.labels.private.tobytes() != self.saved_as
+                self.saved.content = self.saved_text + (" (the label has changed since)"
+                                                        if changed else "")
 
 
 @contextlib.contextmanager
