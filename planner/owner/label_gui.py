@@ -136,8 +136,8 @@ def listen_check(host: str, port: int) -> None:
         except OSError as err:
             what = (f"port {port} on {host} is in use: give another --port"
                     if err.errno == 98 else
-                    f"cannot listen on {host}:{port} ({err.strerror}): give an address of "
-                    "this machine as --host")
+                    f"cannot listen on {host} ({err.strerror}): give an address of this "
+                    "machine as --host")
             raise PpgpError(what) from None
 
 
@@ -364,6 +364,8 @@ class LabelPage:
         scene.set_up_direction("+z")
         scene.configure_default_lights(cast_shadow=False)  # shadows cost much, show little
         scene.configure_environment_map(None)  # software WebGL draws a frame a second with it
+        scene.add_light_hemisphere("/fill", ground_color=(110, 110, 110), intensity=1.5,
+                                   position=(0.0, 0.0, 1.0))  # light on every side, +z sky
         self.part_node = scene.add_mesh_simple(
             "/part", shown_vertices, shown_faces, color=_rgb255(PUBLIC_RGB), side="double",
             cast_shadow=False, receive_shadow=False)

@@ -178,6 +178,10 @@ def label_command(part, units, max_faces, boxes, spheres, face_files, features, 
     if preview is not None and not preview.lower().endswith(".png"):
         raise PpgpError(f"--preview {preview!r}: give a file name ending in .png")
     mesh_type = check_mesh_suffix(preview_mesh) if preview_mesh is not None else None
+    if gui:  # before loading the part: a taken port or a wrong --host is said at once
+        from planner.owner.label_gui import listen_check
+
+        listen_check(host, 0 if port is None else port)
     selectors, names = _selectors(boxes, spheres, face_files, features, views, rects,
                                   visible_only, fov, aspect, selector_files)
     loaded = open_part(part, units, max_faces)
