@@ -132,6 +132,8 @@ def test_session_selections_are_the_view_selectors_and_remove_takes_faces_out(fl
     result = run_cli("label", "builtin:flange", "--selectors", saved, "-o", tmp_path / "cli.json")
     assert result.exit_code == 0, result.stderr
     assert (tmp_path / "cli.json").read_bytes() == saved.read_bytes()
+    again = LabelSession(flange, (first, cut))  # what --gui starts from with selectors given
+    np.testing.assert_array_equal(again.labels.private, expected)
     assert session.undo() and session.undo() and not session.undo()
     assert session.labels.count == 0
     seen = session.propose(session.view_record(camera, [0.2, 0.2, 0.6, 0.7], True, False))
