@@ -47,7 +47,9 @@ from planner.owner.labels import (
     view_camera,
     visible_faces,
 )
+from planner.owner.masking import MaskedPart
 from planner.owner.part import load_part
+from planner.package import METHODS
 from tests.conftest import BROWSER
 from tests.helpers import assert_user_error, run_cli
 
@@ -140,6 +142,22 @@ def test_session_selections_are_the_view_selectors_and_remove_takes_faces_out(fl
     np.testing.assert_array_equal(seen.faces, select_view(
         flange, AZIMUTH, ELEVATION, [0.2, 0.2, 0.6, 0.7], visible_only=True, aspect=1.5))
     assert 0 < seen.faces.sum() < first_faces.sum()  # the far side is hidden
+
+
+def test_the_figures_count_components_and_the_public_area_each_mask_loses(flange):
+    session = LabelSession(flange)
+    session.propose_feature("bolt_circle", False)
+    assert session.accept() and session.components() == 6  # six bolt holes
+    lost = {}
+    for method in METHODS:
+        masked = session.masked(method)
+        assert isinstance(masked, MaskedPart) and masked is session.masked(method)  # cached
+        lost[method] = session.public_area_lost(masked)
+    assert lost["delete"] < 1e-9 < lost["bbox"]  # delete sends every public face; a box swallows
+    assert "6 connected component(s)" in session.figures()
+    assert "bbox** sends" in session.figures()
+    session.undo()
+    assert session.components() == 0 and "bbox" not in session.figures()  # remade on change
 
 
 def test_a_camera_off_the_view_orbit_is_refused(flange):

@@ -359,7 +359,8 @@ class LabelPage:
         self.vertices = part.to_file_frame(part.mesh.vertices)
         self.faces = np.asarray(part.mesh.faces, dtype=np.int64)
         self.lift = OVERLAY_OFFSET * session.radius
-        shown_vertices, shown_faces, self.shown_source = display_mesh(self.vertices, self.faces)
+        self.shown_vertices, self.shown_faces, self.shown_source = display_mesh(
+            self.vertices, self.faces)
         scene = server.scene
         scene.set_up_direction("+z")
         scene.configure_default_lights(cast_shadow=False)  # shadows cost much, show little
@@ -367,10 +368,10 @@ class LabelPage:
         scene.add_light_hemisphere("/fill", ground_color=(110, 110, 110), intensity=1.5,
                                    position=(0.0, 0.0, 1.0))  # light on every side, +z sky
         self.part_node = scene.add_mesh_simple(
-            "/part", shown_vertices, shown_faces, color=_rgb255(PUBLIC_RGB), side="double",
-            cast_shadow=False, receive_shadow=False)
-        self.overlays: dict[str, object] = {}
-        self._gui(part, len(shown_faces))
+            "/part", self.shown_vertices, self.shown_faces, color=_rgb255(PUBLIC_RGB),
+            side="double", cast_shadow=False, receive_shadow=False)
+        self.drawn: dict[str, tuple] = {}  # scene mesh name -> (what it shows, its handle)
+        self._gui(part, len(self.shown_faces))
         self.started: set[int] = set()  # clients whose camera went to START_VIEW
         start = view_camera(part, *START_VIEW)
         server.initial_camera.position = tuple(start.position)
@@ -508,57 +509,64 @@ class LabelPage:
 
     # ---- drawing ---------------------------------------------------------------------------
 
-    def _overlay(self, name: str, faces: np.ndarray | None, rgb, lift: float) -> None:
-        """Draw (F,) bool ``faces`` of the part lifted off it, or remove the overlay."""
-        old = self.overlays.pop(name, None)
+    def _mesh(self, name: str, key, build) -> None:
+        """Show scene mesh ``name`` made by ``build()`` -> (vertices, faces, rgb) or None (no
+        mesh); ``key`` says what it shows: the same key as last time sends nothing."""
+        if name in self.drawn and (self.drawn[name][0] is key or np.array_equal(
+                self.drawn[name][0], key)):
+            return
+        old = self.drawn.pop(name, (None, None))[1]
         if old is not None:
             old.remove()
-        if faces is None or not faces.any():
-            return
-        chosen = np.flatnonzero(faces)
-        if len(chosen) > DISPLAY_FACES:  # draw the decimated mesh's faces of the selection
-            chosen = self.shown_source[faces[self.shown_source]]
-        vertices, triangles = _lifted(self.vertices, self.faces[chosen], lift)
-        self.overlays[name] = self.server.scene.add_mesh_simple(
-            f"/{name}", vertices, triangles, color=_rgb255(rgb), side="double",
+        made = build()
+        handle = None if made is None else self.server.scene.add_mesh_simple(
+            f"/{name}", made[0], made[1], color=_rgb255(made[2]), side="double",
             cast_shadow=False, receive_shadow=False)
+        self.drawn[name] = (key, handle)
 
-    def _draw_masked(self, method: str) -> str | None:
-        """Show the part as ``method`` masks it; the reason it cannot be, if so."""
-        result = self.session.masked(method)
-        if isinstance(result, str):
-            return result
-        vertices = self.session.part.to_file_frame(result.vertices)
-        public = result.roles == ROLE_PUBLIC
-        for name, chosen, rgb in (("masked_public", public, PUBLIC_RGB),
-                                  ("masked_mask", ~public, MASK_RGB)):
-            old = self.overlays.pop(name, None)
-            if old is not None:
-                old.remove()
-            if chosen.any():
-                self.overlays[name] = self.server.scene.add_mesh_simple(
-                    f"/{name}", vertices, result.faces[chosen], color=_rgb255(rgb),
-                    side="double", cast_shadow=False, receive_shadow=False)
-        return None
+    def _overlay(self, name: str, faces: np.ndarray | None, rgb, lift: float) -> None:
+        """Draw (F,) bool ``faces`` of the part lifted off it (none: remove the overlay). On a
+        decimated drawing, the drawn faces that stand for them, when there are any."""
+        def build():
+            if faces is None or not faces.any():
+                return None
+            if len(self.shown_source) < len(self.faces):
+                stand_in = faces[self.shown_source]
+                if stand_in.any():
+                    return (*_lifted(self.shown_vertices, self.shown_faces[stand_in], lift), rgb)
+            return (*_lifted(self.vertices, self.faces[faces], lift), rgb)
+
+        self._mesh(name, None if faces is None else faces.copy(), build)
+
+    def _masked_mesh(self, method: str | None) -> str | None:
+        """Show the part as ``method`` masks it (None: not); the reason it cannot be, if so."""
+        result = None if method is None else self.session.masked(method)
+        masked = result if isinstance(result, MaskedPart) else None
+        public = None if masked is None else masked.roles == ROLE_PUBLIC
+        vertices = None if masked is None else self.session.part.to_file_frame(masked.vertices)
+        for name, role, rgb in (("masked_public", True, PUBLIC_RGB),
+                                ("masked_mask", False, MASK_RGB)):
+            def build(role=role, rgb=rgb):
+                if masked is None or not np.any(public == role):
+                    return None
+                return vertices, masked.faces[public == role], rgb
+
+            self._mesh(name, masked, build)
+        return result if isinstance(result, str) else None
 
     def _refresh(self) -> None:
-        """Redraw the overlays and figures after any change."""
+        """Redraw what changed and the figures, after any change."""
         session = self.session
         with session.lock:
-            method = self.show.value
-            for name in ("label", "selection", "masked_public", "masked_mask"):
-                self._overlay(name, None, None, 0.0)
-            if method == TRUE_PART:
-                self.part_node.visible = True
-                self._overlay("label", session.labels.private, PRIVATE_RGB, self.lift)
-                pending = session.pending
-                self._overlay("selection", None if pending is None else pending.faces,
-                              SELECTION_RGB, 2.0 * self.lift)
-            else:
-                self.part_node.visible = False
-                problem = self._draw_masked(method)
-                if problem is not None:
-                    self.part_node.visible = True
+            method = None if self.show.value == TRUE_PART else self.show.value
+            pending = session.pending
+            shown = method is None
+            self._overlay("label", session.labels.private if shown else None, PRIVATE_RGB,
+                          self.lift)
+            self._overlay("selection", pending.faces if shown and pending else None,
+                          SELECTION_RGB, 2.0 * self.lift)
+            problem = self._masked_mesh(method)
+            self.part_node.visible = shown or problem is not None
             self.figures.content = session.figures()
             if self.saved_as is not None:
                 changed = session.labels.private.tobytes() != self.saved_as
