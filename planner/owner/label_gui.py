@@ -16,12 +16,13 @@ drawn in, and its faces are picked by that selector's own code (:func:`labels.se
 :func:`labels.view_camera`: it orbits the centre of the part's file-frame bounding box at the
 distance that frames its bounding sphere, with viser's default 75 degree vertical field of view
 and +z up; zoom is locked and a pan is undone. When a rectangle comes in, azimuth and
-elevation are read from the page's camera (to 1e-6 degree), the rectangle (viser's
-``on_rect_select`` coordinates, to 1e-6) and the aspect (canvas width / height, exact) from the
-event; a camera that does not project the part's bounding box within :data:`CAMERA_TOLERANCE`
+elevation (to 1e-6 degree) and the aspect (canvas width / height, exact) are read from the
+page's camera, the rectangle (viser's ``on_rect_select`` coordinates, to 1e-6) from the event;
+a camera that does not project the part's bounding box within :data:`CAMERA_TOLERANCE`
 of the selector's camera is refused, so the selection is always the one seen on the screen.
 
-Parts of up to 500,000 faces stay responsive: above :data:`DISPLAY_FACES` faces the page shows a
+The page is served on loopback unless the caller gives another host, and viser's share button
+(a tunnel to a public address) is hidden. Parts of up to 500,000 faces stay responsive: above :data:`DISPLAY_FACES` faces the page shows a
 mesh decimated by vertex clustering (:func:`display_mesh`); selections are always made on the
 full mesh.
 
