@@ -510,3 +510,50 @@ def test_the_server_process_never_imported_the_owner_side_or_a_mesh_loader(servi
     assert "planner.service.http.app" in modules and "planner.package" in modules
     assert [m for m in modules if any(m == f or m.startswith(f + ".")
                                       for f in FORBIDDEN_IN_SERVER)] == []
+
+
+# ------------------------------------------------------------------------------ load
+
+
+def test_sixteen_clients_of_four_jobs_each_get_every_result_once(tmp_path, flange_hull):
+    """16 concurrent clients, each with its own token, plan 4 jobs one after the other (4
+    seeds in turn): all 64 done, each result the bytes of local planning for its seed, 64
+    distinct jobs in the table, each done exactly once. Timing is bench_service.py's."""
+    import threading
+    from dataclasses import replace
+
+    package, _ = flange_hull
+    data = tmp_path / "data"
+    tokens = [add_token(data, f"client{k}") for k in range(16)]
+    expected = {seed: plan_package(package, "franka_hand", replace(SMALL, seed=seed))
+                .to_json().encode() for seed in range(4)}
+    served = Served(data, "--workers", "2")
+    results, errors = [], []
+
+    def work(token: str) -> None:
+        service = ServiceClient(served.url, token, poll=0.05)
+        try:
+            for seed in range(4):
+                job = service.submit(package, "franka_hand", replace(SMALL, seed=seed))
+                results.append((job["id"], seed, service.grasps(job["id"],
+                                                                service.wait(job["id"]))))
+        except Exception as err:  # noqa: BLE001  (reported below, with its client)
+            errors.append(f"{token[:12]}: {err}")
+
+    try:
+        threads = [threading.Thread(target=work, args=(t,)) for t in tokens]
+        for thread in threads:
+            thread.start()
+        for thread in threads:
+            thread.join(timeout=300)
+    finally:
+        served.stop()
+    assert not errors, errors
+    assert len(results) == 64 and len({job for job, _, _ in results}) == 64
+    assert all(body == expected[seed] for _, seed, body in results)
+    with sqlite3.connect(data / "jobs.sqlite") as db:
+        assert db.execute("SELECT COUNT(*), SUM(state = 'done') FROM jobs").fetchone() == (64, 64)
+        done = dict(db.execute("SELECT job, COUNT(*) FROM events WHERE event = 'done' "
+                               "GROUP BY job"))
+    assert sorted(done) == sorted(job for job, _, _ in results)
+    assert set(done.values()) == {1}
