@@ -30,12 +30,14 @@ Steps:
    parent (:func:`sim.trial.settle_pose`, a pure function: its own fresh PyBullet scene), and
    every trial of the pose starts from that settled pose (``run_trial(..., settled=)``), so
    a row is the one a trial settling by itself would give.
-6. Run the tasks: ``workers == 1`` in this process; otherwise a pool of ``workers`` processes
-   started with ``spawn`` (``OMP_NUM_THREADS=1`` and friends in each), each making its own
-   PyBullet DIRECT client in :func:`sim.trial.run_trial`. A task is small and picklable (the
-   PartBody of paths and hashes, the gripper dict, the grasp dict, a 4x4 pose, the settings,
-   a seed, the settled pose), and the worker function :func:`run_trial_task` is a
-   module-level pure function of it, so any executor (Ray) can run it. At most ``2 * workers`` tasks are in flight.
+6. Run the tasks on the ``executor`` (:mod:`sim.executor`): by default ``workers == 1`` in
+   this process; otherwise a pool of ``workers`` processes started with ``spawn``
+   (``OMP_NUM_THREADS=1`` and friends in each, at most ``2 * workers`` tasks in flight), or
+   Ray tasks of a few trials each on a cluster; each trial makes its own PyBullet DIRECT
+   client in :func:`sim.trial.run_trial`. A task is small and picklable (the PartBody of
+   paths and hashes, the gripper dict, the grasp dict, a 4x4 pose, the settings, a seed, the
+   settled pose), and the worker function :func:`run_trial_task` is a module-level pure
+   function of it, so a row does not depend on where it ran.
 7. Each result becomes a row (:func:`make_row`) appended, flushed and fsynced in the parent.
 
 Everything PyBullet-specific is behind :class:`Physics` (``prepare_part_body``, the settings
@@ -47,16 +49,11 @@ from __future__ import annotations
 
 import hashlib
 import json
-import multiprocessing
 import os
-import threading
-import time
 from collections import Counter
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import Any, Callable, Iterable, Iterator, Mapping
+from typing import Any, Callable, Iterable, Mapping
 
 import numpy as np
 
@@ -73,9 +70,9 @@ from planner.validate import (
     pool_size,
 )
 from sim.body import DEFAULT_DENSITY, DEFAULT_MU, DEFAULT_THRESHOLD, DEFAULT_TUG_K
+from sim.executor import LocalExecutor, RayExecutor, WorkerCrashed
 from sim.perturbation import NOISE_SIGMAS, noise_settings
 from sim.stats import wilson_interval
-from sim.threads import THREAD_VARIABLES, single_threaded_children
 from sim.trial_log import FORMAT, OUTCOMES, TrialLog
 from sim.true_collision import TrueCollision
 
@@ -87,14 +84,8 @@ MAX_TUG_K = 1000.0
 COLLISION_OUTCOMES = ("approach_collision_part", "approach_collision_table")
 
 MAX_GRASPS_BYTES = 1 << 30
-_PARENT_POLL = 0.2
-"""Seconds between a worker's checks that its parent process is alive."""
 _GRASP_VECTORS = ("center", "axis", "approach")
 _GRASP_PAIRS = ("contacts", "normals")
-
-
-class WorkerCrashed(RuntimeError):
-    """A worker process died abruptly (e.g. the physics engine crashed); recorded rows are safe."""
 
 
 # ------------------------------------------------------------------------- the grasps file
@@ -451,65 +442,6 @@ def run_trial_task(run_trial: Callable, body, gripper: dict, settings, task: Tri
                      task.seed, settled=settled)
 
 
-def _init_worker(parent: int) -> None:
-    """Worker set-up: one BLAS thread, and exit as soon as the parent process is gone.
-
-    A pool worker blocks on its task queue, whose pipe it holds both ends of, so it would
-    outlive a parent killed by SIGKILL; a daemon thread watches the parent instead.
-    """
-    for name in THREAD_VARIABLES:
-        os.environ[name] = "1"
-    threading.Thread(target=_exit_with_parent, args=(parent,), daemon=True,
-                     name="ppgp-parent-watch").start()
-
-
-def _exit_with_parent(parent: int) -> None:
-    while os.getppid() == parent:
-        time.sleep(_PARENT_POLL)
-    os._exit(1)
-
-
-def _run_in_process(todo, call) -> Iterator[tuple[TrialTask, dict]]:
-    for task in todo:
-        yield task, call(task)
-
-
-def _run_in_pool(todo, workers: int, args: tuple,
-                 settled: dict) -> Iterator[tuple[TrialTask, dict]]:
-    """Results as they finish, from a spawn pool of ``workers`` processes; ``settled`` maps
-    pose_id to its settled pose."""
-    tasks = iter(todo)
-    pending: dict = {}
-    context = multiprocessing.get_context("spawn")
-    with single_threaded_children():
-        pool = ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker,
-                                   initargs=(os.getpid(),))
-        try:
-            def fill():
-                while len(pending) < 2 * workers:
-                    task = next(tasks, None)
-                    if task is None:
-                        return
-                    pending[pool.submit(run_trial_task, *args, task,
-                                        settled[task.pose_id])] = task
-
-            fill()
-            while pending:
-                done, _ = wait(pending, return_when=FIRST_COMPLETED)
-                for future in sorted(done, key=lambda f: pending[f].key):
-                    result = future.result()
-                    yield pending.pop(future), result
-                fill()
-        except BrokenProcessPool:
-            lost = sorted(t.key for t in pending.values())
-            shown = ", ".join(f"(pose {p}, grasp {g}, repeat {r})" for p, g, r in lost[:4])
-            raise WorkerCrashed(
-                "a simulation worker process died abruptly while running one of the trials "
-                f"{shown}{' ...' if len(lost) > 4 else ''}") from None
-        finally:
-            pool.shutdown(wait=True, cancel_futures=True)
-
-
 # ------------------------------------------------------------------------------ the rows
 
 
@@ -584,7 +516,8 @@ def simulate(part, grasps: GraspsFile | Plan | Mapping | str | os.PathLike,
              noise_scale: float | None = None, sigmas: Mapping | None = None,
              repeats: int = 1, tug_k: float = DEFAULT_TUG_K, mu: float | None = None,
              grip_force: float | None = None,
-             settings_changes: Mapping | None = None) -> SimulationRun:
+             settings_changes: Mapping | None = None,
+             executor: LocalExecutor | RayExecutor | None = None) -> SimulationRun:
     """Simulate the grasps of ``grasps`` on the TRUE ``part``, appending rows to ``output``.
 
     part : planner.owner.part.Part, the true part (its sha256 must be the grasps file's)
@@ -617,6 +550,8 @@ def simulate(part, grasps: GraspsFile | Plan | Mapping | str | os.PathLike,
         defaults (e.g. ``time_step``, ``solver_iterations``); not those set by the options
         above (``shake``, ``tug_k``, ``mu``, the noise sigmas) nor by the plan
         (``approach_distance``, ``clearance``)
+    executor : where the trials run (:mod:`sim.executor`; None: ``LocalExecutor(workers)``,
+        and ``workers`` is ignored when one is given); rows do not depend on it
 
     The run's identity (a resumed log must share it) is the part, the grasps file, ``seed``,
     ``shake``, ``density``, ``coacd_threshold``, the resolved noise (``noise`` in every row:
@@ -685,16 +620,20 @@ def simulate(part, grasps: GraspsFile | Plan | Mapping | str | os.PathLike,
                        for pose_id, T_table_part in
                        {t.pose_id: t.T_table_part for t in todo}.items()}
             args = (physics.run_trial, body, gripper_dict, settings)
-            workers = pool_size(workers, len(todo))
-            if workers == 1:
-                results = _run_in_process(
-                    todo, lambda task: run_trial_task(*args, task, settled[task.pose_id]))
-            else:
-                results = _run_in_pool(todo, workers, args, settled)
-            for task, result in results:
-                log.append(make_row(part, grasps, task, flags[task.key[:2]], result, run))
-                if progress:
-                    progress(1, len(todo))
+            items = [(task, settled[task.pose_id]) for task in todo]
+            try:
+                for index, result in (executor or LocalExecutor(workers)).map(
+                        run_trial_task, args, items):
+                    task = todo[index]
+                    log.append(make_row(part, grasps, task, flags[task.key[:2]], result, run))
+                    if progress:
+                        progress(1, len(todo))
+            except WorkerCrashed as err:
+                lost = sorted(todo[i].key for i in err.lost or ())
+                shown = ", ".join(f"(pose {p}, grasp {g}, repeat {r})" for p, g, r in lost[:4])
+                raise WorkerCrashed(
+                    f"{err} while running one of the trials {shown}"
+                    f"{' ...' if len(lost) > 4 else ''}", err.lost) from None
         return SimulationRun(Path(output), list(log.rows), len(tasks), resumed, len(todo),
                              log.dropped_bytes)
 

@@ -130,3 +130,15 @@ def coacd_cache(tmp_path_factory) -> Path:
     path = root / "coacd-cache"
     path.mkdir(exist_ok=True)
     return path
+
+
+@pytest.fixture(scope="module")
+def local_ray():
+    """A local Ray of 2 CPUs for one test module (no dashboard; started in a few seconds), shut
+    down after it. ``ppgp --executor ray`` in the module runs on it (an initialised Ray is
+    kept), and its workers import the tests from the working directory, as the driver does."""
+    import ray
+
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    yield ray
+    ray.shutdown()

@@ -184,6 +184,41 @@ def test_the_ci_campaign_meets_its_committed_baseline(campaign):
     assert result.exit_code == 1 and "flange" in result.stdout and "hull" in result.stdout
 
 
+REPORT_FILES = ("table1.csv", "per_part.csv", "coverage_poses.csv", "calibration.csv",
+                "calibration_grasps.csv", "comparators.csv", "summary.md", "calibration.png",
+                "figure6_privacy.png", "figure6_robustness.png", "figure7_flange.png",
+                "figure7_valve_body.png")
+
+
+def _trial_rows(log) -> list[dict]:
+    """A trial log's rows without ``wall_time`` (seconds measured), in task order."""
+    rows = [json.loads(line) for line in log.read_text().splitlines() if line.strip()]
+    for row in rows:
+        del row["wall_time"]
+    return sorted(rows, key=lambda r: (r["pose_id"], r["grasp_id"], r["repeat"]))
+
+
+def test_a_local_ray_of_two_cpus_gives_the_local_bytes(campaign, local_ray, coacd_cache,
+                                                       tmp_path):
+    """The campaign on Ray (a task per part, its trials tasks of a few each) against the local
+    run of the fixture (2 processes): the same metrics.json, CSVs and figures, byte for byte,
+    and the same trials in every log."""
+    report = tmp_path / "ray"
+    result = run_cli("evaluate", CAMPAIGN, "--executor", "ray", "--cache", coacd_cache,
+                     "-o", report)
+    assert result.exit_code == 0, result.stderr
+    assert (report / "metrics.json").read_bytes() == campaign["metrics_bytes"]
+    for name in REPORT_FILES:
+        assert (report / name).read_bytes() == (campaign["report"] / name).read_bytes(), name
+    local_logs = sorted(p.relative_to(campaign["report"])
+                        for p in (campaign["report"] / "work").rglob("*.trials.jsonl"))
+    assert local_logs == sorted(p.relative_to(report)
+                                for p in (report / "work").rglob("*.trials.jsonl"))
+    for log in local_logs:
+        assert _trial_rows(report / log) == _trial_rows(campaign["report"] / log), log
+    assert "2 of 2 parts done" in result.stderr and "trials/s" in result.stderr
+
+
 def test_the_one_part_form_runs_and_refuses_labels_of_another_part(tmp_path, coacd_cache):
     labels = tmp_path / "bolt_circle.labels.json"
     made = run_cli("label", "builtin:flange", "--feature", "bolt_circle", "-o", labels)

@@ -5,11 +5,11 @@ from __future__ import annotations
 import click
 
 from ppgp.cli.app import say
-from ppgp.cli.options import cache_option
+from ppgp.cli.options import cache_option, executor_options
 from ppgp.cli.progress import progress_bar
 from sim.evaluation.campaign import UNITS, one_part_campaign, read_campaign
 from sim.evaluation.evaluate import RunOptions, evaluate
-from sim.simulate import WorkerCrashed
+from sim.executor import WorkerCrashed, open_executor
 
 
 @click.command("evaluate")
@@ -49,11 +49,12 @@ from sim.simulate import WorkerCrashed
               help="The token for --service  [default: the campaign's token_file, else "
                    "$PPGP_TOKEN].")
 @cache_option
+@executor_options
 @click.option("-o", "--output", type=click.Path(file_okay=False), required=True,
               help="Report folder (resumed if it holds an earlier run of the same campaign).")
 def evaluate_command(campaign_file, part, units, labels, n, sim_grasps, calibration_per_bin,
                      repeats, sensitivity, convergence, workers, seed, service, token_file,
-                     cache_dir, output):
+                     cache_dir, executor, ray_address, output):
     """Evaluate masking on parts: plan on each masked package, measure coverage against the
     true part's executable grasps, collisions with the true mesh and lift success in
     simulation, and write Table I, Figures 6-7, calibration and a report to OUTPUT.
@@ -79,9 +80,10 @@ def evaluate_command(campaign_file, part, units, labels, n, sim_grasps, calibrat
 
         client = ServiceClient.connect(url, token_file or (entry.token_file if entry else None))
         say(f"planning on the service at {url}")
-    with progress_bar("trials", "trial") as progress:
+    with open_executor(executor, ray_address, workers) as runner, \
+            progress_bar("trials", "trial") as progress:
         options = RunOptions(seed=seed, workers=workers, cache_dir=cache_dir, say=say,
-                             progress=progress, service=client)
+                             progress=progress, service=client, executor=runner)
         try:
             metrics = evaluate(campaign, output, options, sensitivity=sensitivity,
                                convergence=convergence)

@@ -7,6 +7,7 @@ import click
 from planner.owner.part import DEFAULT_MAX_FACES, Part, load_part
 from planner.owner.units import UNIT_CHOICES
 from sim.body import DEFAULT_THRESHOLD
+from sim.executor import EXECUTORS
 from ppgp.cli.app import say
 
 PART_HELP = "PART is a mesh file (STL, OBJ, PLY, OFF, GLB) or builtin:NAME (see 'ppgp parts')."
@@ -66,3 +67,15 @@ coacd_threshold_option = click.option(
     help="coacd concavity threshold of the true part's convex pieces: smaller is closer to "
          "the mesh (bores, slots), more pieces and a slower decomposition (docs/physics.md).")
 """``--coacd-threshold T`` of the true part body."""
+
+
+def executor_options(func):
+    """Add ``--executor local|ray`` and ``--ray-address ADDRESS`` (:mod:`sim.executor`)."""
+    func = click.option(
+        "--ray-address", metavar="ADDRESS", default=None,
+        help="With --executor ray: the Ray cluster to run on (host:port of 'ray start "
+             "--head', or auto)  [default: a local Ray of --workers CPUs].")(func)
+    return click.option(
+        "--executor", type=click.Choice(EXECUTORS), default="local", show_default=True,
+        help="Where the work runs: local (--workers processes here) or ray (tasks on a Ray "
+             "cluster, docs/cluster.md); the results are the same bytes.")(func)

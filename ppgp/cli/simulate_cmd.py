@@ -5,13 +5,19 @@ from __future__ import annotations
 import click
 
 from ppgp.cli.app import say
-from ppgp.cli.options import cache_option, coacd_threshold_option, open_part, part_options
+from ppgp.cli.options import (
+    cache_option,
+    coacd_threshold_option,
+    executor_options,
+    open_part,
+    part_options,
+)
 from ppgp.cli.progress import progress_bar
 from sim.body import DEFAULT_TUG_K
+from sim.executor import WorkerCrashed, open_executor
 from sim.perturbation import NOISE_MODES, OVERRIDE_OPTIONS
 from sim.simulate import (
     DEFAULT_DENSITY,
-    WorkerCrashed,
     check_part,
     read_grasps,
     simulate,
@@ -64,12 +70,13 @@ from sim.simulate import (
 @click.option("--tug-k", type=float, default=DEFAULT_TUG_K, show_default=True, metavar="K",
               help="After the hold, tug the part with K times its weight up and in four "
                    "tilted directions; a part that slips is a failure (0: no tugs).")
+@executor_options
 @click.option("-o", "--output", type=click.Path(dir_okay=False), required=True,
               help="Trial log (JSON Lines, format ppgp.trial/1); an existing one is resumed.")
 def simulate_command(part, units, max_faces, grasps_path, max_grasps, shake, workers, seed,
                      cache_dir, density, coacd_threshold, noise, noise_scale, gripper_sigma_t,
                      gripper_sigma_r, object_sigma_t, object_sigma_r, mu_sigma, mu, grip_force,
-                     repeats, tug_k, output):
+                     repeats, tug_k, executor, ray_address, output):
     """Try the planned grasps of GRASPS.json on the TRUE PART, one physics trial per grasp.
 
     In each trial the true part rests in the planned stable pose and the gripper the plan was
@@ -85,13 +92,15 @@ def simulate_command(part, units, max_faces, grasps_path, max_grasps, shake, wor
     check_part(grasps, loaded)
     given = (gripper_sigma_t, gripper_sigma_r, object_sigma_t, object_sigma_r, mu_sigma)
     sigmas = dict(zip(OVERRIDE_OPTIONS, given))
-    with progress_bar("trials", "trial") as progress:
+    with open_executor(executor, ray_address, workers) as runner, \
+            progress_bar("trials", "trial") as progress:
         try:
             run = simulate(loaded, grasps, output, max_grasps=max_grasps, shake=shake,
                            workers=workers, seed=seed, cache_dir=cache_dir, density=density,
                            progress=progress, say=say, coacd_threshold=coacd_threshold,
                            noise=noise, noise_scale=noise_scale, sigmas=sigmas,
-                           repeats=repeats, tug_k=tug_k, mu=mu, grip_force=grip_force)
+                           repeats=repeats, tug_k=tug_k, mu=mu, grip_force=grip_force,
+                           executor=runner)
         except WorkerCrashed as err:
             raise click.ClickException(
                 f"{err}; the trials finished so far are safe in {output}: rerun the same "

@@ -47,7 +47,10 @@ and parameters), ``<method>.trials.jsonl`` (the trial log, resumed), the stage r
 part, ``nested-K.hull.grasps.json`` and ``tau0.hull.grasps.json``. A rerun into the same
 folder redoes only what changed, so an interrupted campaign continues where it stopped.
 
-:func:`evaluate` runs the parts in campaign order and writes ``metrics.json``
+:func:`evaluate` runs the parts on ``RunOptions.executor`` (:mod:`sim.executor`: here one
+after the other, or on a Ray cluster one task per part, their trials tasks too, the output
+folder and the coacd cache on storage every node sees), gathers them in campaign order and
+writes ``metrics.json``
 (``ppgp.metrics/1``, docs/evaluation.md), ``timings.json`` (``ppgp.timings/1``, the only file that differs
 between runs), the figures and the report (:mod:`sim.evaluation.report`).
 """
@@ -107,6 +110,7 @@ from sim.evaluation.sensitivity import (
     study_name,
     variant_changes,
 )
+from sim.executor import LocalExecutor, RayExecutor
 from sim.simulate import read_grasps, simulate, summary_of
 from sim.true_collision import TrueCollision
 
@@ -126,20 +130,28 @@ CONVERGENCE = "convergence"
 """The two studies of step 6 (also their metrics.json keys and work folders)."""
 
 
+def _quiet(message: str) -> None:
+    """The default ``say``: no messages."""
+
+
 @dataclass(frozen=True)
 class RunOptions:
     """How to run (not what to measure): ``seed``, ``workers`` (processes for planning and
     simulation), ``cache_dir`` (coacd cache, None: the default), ``say`` (messages),
     ``progress`` (callback(done, total) of trials, for a progress bar), ``service`` (a
     :class:`~planner.owner.client.ServiceClient`: every plan is made on that planning
-    service, from the upload package alone, as a factory would get it; None: here)."""
+    service, from the upload package alone, as a factory would get it; None: here),
+    ``executor`` (:mod:`sim.executor`: where the parts and their trials run; None:
+    ``LocalExecutor(workers)``, the parts one after the other here). The results do not
+    depend on ``workers`` or ``executor``."""
 
     seed: int = 0
     workers: int = 1
     cache_dir: str | None = None
-    say: Callable[[str], None] = lambda message: None
+    say: Callable[[str], None] = _quiet
     progress: Callable[[int, int], None] | None = None
     service: ServiceClient | None = None
+    executor: LocalExecutor | RayExecutor | None = None
 
 
 @dataclass
@@ -327,9 +339,10 @@ class _PartEvaluation:
         """The simulate() options of a run: the campaign's noise, repeats and tugs, or
         (``noisy`` False) the nominal lift-and-hold test of one trial per grasp."""
         s = self.settings
-        common = {"shake": s.shake, "workers": self.options.workers, "seed": self.options.seed,
-                  "cache_dir": self.options.cache_dir, "density": s.density,
-                  "coacd_threshold": s.coacd_threshold, "progress": self.options.progress}
+        common = {"shake": s.shake, "executor": self.options.executor,
+                  "seed": self.options.seed, "cache_dir": self.options.cache_dir,
+                  "density": s.density, "coacd_threshold": s.coacd_threshold,
+                  "progress": self.options.progress}
         if not noisy:
             return {**common, "tug_k": 0.0}
         return {**common, "noise": s.noise, "repeats": s.repeats, "tug_k": s.tug_k,
@@ -501,6 +514,17 @@ def evaluate_part(entry: PartEntry, loaded: tuple[Part, list[Labels]], settings:
                    run.figure7(shown, methods[shown]["coverage_top_pose"]), shown, study_rows)
 
 
+def _part_task(say: Callable[[str], None], progress: Callable[[int, int], None] | None,
+               settings: Settings, gripper: ParallelJawGripper, options: RunOptions,
+               studies: tuple, index: int, count: int, entry: PartEntry,
+               loaded: tuple[Part, list[Labels]], folder: Path) -> PartRun:
+    """The unit of work of a campaign: part ``index`` of ``count`` (:func:`evaluate_part`),
+    with the executor's ``say`` and ``progress`` (:meth:`sim.executor.LocalExecutor.each`)."""
+    say(f"[{index + 1}/{count}] {entry.name} ({entry.file})")
+    return evaluate_part(entry, loaded, settings, folder, gripper,
+                         dataclasses.replace(options, say=say, progress=progress), studies)
+
+
 # --------------------------------------------------------------------------- the campaign
 
 
@@ -593,10 +617,15 @@ def evaluate(campaign: Campaign, folder: str | Path, options: RunOptions,
     per_part, timings, trials, calibration_rows = [], [], [], []
     study_rows: dict[tuple, list] = {key[:3]: [] for key in studies}
     privacy, robustness, figure7 = [], [], []
+    executor = options.executor or LocalExecutor(options.workers)
+    shipped = dataclasses.replace(options, say=_quiet, progress=None, executor=executor,
+                                  workers=executor.inner_workers)
+    items = [(i, len(campaign.parts), entry, loaded[i], folder / "work" / entry.name)
+             for i, entry in enumerate(campaign.parts)]
+    runs = dict(executor.each(_part_task, (settings, gripper, shipped, studies), items,
+                              options.say, options.progress))
     for i, entry in enumerate(campaign.parts):
-        options.say(f"[{i + 1}/{len(campaign.parts)}] {entry.name} ({entry.file})")
-        run = evaluate_part(entry, loaded[i], settings, folder / "work" / entry.name, gripper,
-                            options, studies)
+        run = runs[i]
         for key, rows in run.studies.items():
             study_rows[key] += rows
         per_part.append(run.metrics)

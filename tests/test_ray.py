@@ -1,0 +1,103 @@
+"""The Ray executor (sim.executor) on a local Ray of 2 CPUs: real PyBullet trials of a planned
+flange, a worker process killed mid-task, retried, and the rows of the local run."""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import json
+import os
+import signal
+
+import numpy as np
+import pytest
+
+from grippers import load_gripper
+from planner.owner.masking import mask_part
+from planner.owner.part import load_part
+from planner.owner.stable_poses import part_stable_poses
+from planner.owner.upload import build_package
+from planner.service.plan import PlanParams, plan_grasps
+from sim.body import prepare_part_body
+from sim.executor import RayExecutor, WorkerCrashed
+from sim.simulate import Physics, read_grasps, simulate
+from sim.trial import TrialSettings, run_trial, settle_pose
+from tests.conftest import REPO
+from tests.helpers import assert_user_error, run_cli
+
+RUN = {"max_grasps": 2, "repeats": 2, "noise": "plan", "seed": 3}
+"""4 trials of the top pose: 2 grasps, each twice under the plan's noise."""
+
+
+def kill_once(marker: str, *args, **kwargs) -> dict:
+    """:func:`sim.trial.run_trial`, except that the first call anywhere (the one that creates
+    ``marker``, holding its process id) kills its own process with SIGKILL instead."""
+    try:
+        fd = os.open(marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+    except FileExistsError:
+        return run_trial(*args, **kwargs)
+    os.write(fd, str(os.getpid()).encode())
+    os.close(fd)
+    os.kill(os.getpid(), signal.SIGKILL)
+    raise AssertionError("unreachable: the process was killed")
+
+
+@pytest.fixture(scope="module")
+def flange(tmp_path_factory, coacd_cache):
+    """The flange, a plan of its unmasked package (top pose), and its 4 trials run here."""
+    folder = tmp_path_factory.mktemp("ray")
+    part = load_part("builtin:flange", units="m")
+    package = build_package(part, mask_part(part, np.zeros(len(part.mesh.faces), bool),
+                                            "delete"), part_stable_poses(part), 0.05)
+    grasps = read_grasps(plan_grasps(package, load_gripper("franka_hand"), PlanParams(n=20)))
+    top = dataclasses.replace(grasps, poses=grasps.poses[:1])
+    local = simulate(part, top, folder / "local.jsonl", cache_dir=coacd_cache, **RUN)
+    return {"part": part, "grasps": top, "folder": folder, "local": local}
+
+
+def _without_wall_time(rows) -> list[dict]:
+    return [{k: v for k, v in row.items() if k != "wall_time"} for row in rows]
+
+
+def _killing_physics(marker) -> Physics:
+    return Physics(prepare_part_body, TrialSettings, settle_pose,
+                   functools.partial(kill_once, str(marker)))
+
+
+def test_a_killed_ray_worker_is_retried_and_the_rows_are_the_local_ones(
+        local_ray, flange, coacd_cache):
+    marker = flange["folder"] / "killed-retried"
+    output = flange["folder"] / "ray.jsonl"
+    run = simulate(flange["part"], flange["grasps"], output, cache_dir=coacd_cache,
+                   physics=_killing_physics(marker), executor=RayExecutor(batch=2), **RUN)
+    assert int(marker.read_text()) != os.getpid()  # a worker process was killed, not this one
+    assert run.recorded == run.tasks == 4
+    # the same trials, in task order (a Ray run's log is in task order, as a 1-process run's)
+    assert _without_wall_time(run.rows) == _without_wall_time(flange["local"].rows)
+    lines = [json.loads(line) for line in output.read_text().splitlines()]
+    assert _without_wall_time(lines) == _without_wall_time(flange["local"].rows)
+
+
+def test_without_retries_the_crash_names_its_trials_and_a_rerun_resumes(
+        local_ray, flange, coacd_cache):
+    marker = flange["folder"] / "killed-once"
+    output = flange["folder"] / "crashed.jsonl"
+    crash = r"retried 0 times\) while running one of the trials \(pose \d+, grasp \d+, repeat 0\)"
+    with pytest.raises(WorkerCrashed, match=crash):
+        simulate(flange["part"], flange["grasps"], output, cache_dir=coacd_cache,
+                 physics=_killing_physics(marker), executor=RayExecutor(batch=2, retries=0),
+                 **RUN)
+    kept = [json.loads(line) for line in output.read_text().splitlines()] \
+        if output.exists() else []
+    assert len(kept) < 4
+    rerun = simulate(flange["part"], flange["grasps"], output, cache_dir=coacd_cache,
+                     executor=RayExecutor(), **RUN)
+    assert rerun.resumed == len(kept) and rerun.recorded == 4 - len(kept)
+    by_key = sorted(rerun.rows, key=lambda r: (r["pose_id"], r["grasp_id"], r["repeat"]))
+    assert _without_wall_time(by_key) == _without_wall_time(flange["local"].rows)
+
+
+def test_a_ray_address_needs_the_ray_executor(tmp_path):
+    assert_user_error(run_cli("evaluate", REPO / "campaigns" / "ci.toml", "--ray-address",
+                              "auto", "-o", tmp_path / "out"), "--ray-address", "--executor ray")
+    assert not (tmp_path / "out").exists()
