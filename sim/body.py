@@ -330,6 +330,37 @@ def prepare_part_body(part, cache_dir: str | os.PathLike | None = None,
     return PartBody(urdf_path=str(urdf), part_sha256=part.sha256, mass=mass, pieces=pieces)
 
 
+@dataclass(frozen=True)
+class ShippedBody:
+    """A :class:`PartBody` with the bytes of its cache entry (``files``: (name, bytes) of the
+    pieces, the URDF and the manifest, the manifest last), for a worker on another machine,
+    whose cache may not hold it (:func:`ship_body`, :func:`landed_body`)."""
+
+    body: PartBody
+    files: tuple
+
+
+def ship_body(body: PartBody) -> ShippedBody:
+    """``body`` with the files of its cache entry (a few hundred kB: coacd's pieces)."""
+    urdf = Path(body.urdf_path)
+    names = sorted(p.name for p in urdf.parent.glob("piece_*.obj")) + [urdf.name,
+                                                                        "manifest.json"]
+    return ShippedBody(body, tuple((name, (urdf.parent / name).read_bytes()) for name in names))
+
+
+def landed_body(shipped: ShippedBody) -> PartBody:
+    """The shipped body on this machine: at its own path, whose entry is written there (each
+    file atomically, the manifest last, which marks an entry complete) unless the cache
+    already holds it (a cache on shared storage, or an earlier landing); the same bytes, so
+    the same trials, on every machine."""
+    body = shipped.body
+    folder = Path(body.urdf_path).parent
+    if not ((folder / "manifest.json").exists() and os.path.exists(body.urdf_path)):
+        for name, data in shipped.files:
+            write_bytes_atomic(folder / name, data)
+    return body
+
+
 def load_part_body(body: PartBody, client: int, T_world_part, mu: float = DEFAULT_MU,
                    friction_anchor: bool = False) -> int:
     """Load the part into a PyBullet client at ``T_world_part`` (4x4); returns the body id.

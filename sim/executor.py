@@ -92,6 +92,8 @@ class LocalExecutor:
 
     workers: int = 1
     name = "local"
+    ships = False
+    """Work items run on this machine: a file they need is here (see :class:`RayExecutor`)."""
 
     @property
     def inner_workers(self) -> int:
@@ -229,6 +231,9 @@ class RayExecutor:
     retries: int = RETRIES
     name = "ray"
     inner_workers = 1
+    ships = True
+    """Work items may run on other machines: the files they need travel with them (the part
+    body's coacd pieces, :func:`sim.body.ship_body`)."""
 
     def map(self, fn: Callable, common: tuple, items: Sequence[tuple],
             ) -> Iterator[tuple[int, Any]]:

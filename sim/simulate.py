@@ -21,7 +21,9 @@ Steps:
    (:mod:`sim.true_collision`, python-fcl on the true mesh, vectorised per pose), in the
    parent, before dispatch.
 5. The true part body (:func:`sim.body.prepare_part_body`, coacd, cached on disk) is prepared
-   in the parent. The trial settings are the defaults of :class:`sim.trial.TrialSettings`
+   in the parent, once; for an executor whose workers may be on other machines (Ray) its
+   cache entry's files travel with the trials (:func:`sim.body.ship_body`) and land in each
+   machine's cache before its first trial there. The trial settings are the defaults of :class:`sim.trial.TrialSettings`
    with ``shake`` and ``tug_k``, the approach distance and jaw clearance of the plan
    (grasps.json ``parameters.backoff`` and ``clearance``), so the physics approaches and opens
    the gripper exactly as the planner checked it, and the execution noise
@@ -69,7 +71,15 @@ from planner.validate import (
     is_real as _is_number,
     pool_size,
 )
-from sim.body import DEFAULT_DENSITY, DEFAULT_MU, DEFAULT_THRESHOLD, DEFAULT_TUG_K
+from sim.body import (
+    DEFAULT_DENSITY,
+    DEFAULT_MU,
+    DEFAULT_THRESHOLD,
+    DEFAULT_TUG_K,
+    ShippedBody,
+    landed_body,
+    ship_body,
+)
 from sim.executor import LocalExecutor, RayExecutor, WorkerCrashed
 from sim.perturbation import NOISE_SIGMAS, noise_settings
 from sim.stats import wilson_interval
@@ -436,8 +446,12 @@ def run_trial_task(run_trial: Callable, body, gripper: dict, settings, task: Tri
                    settled) -> dict:
     """What a worker runs for one task: the physics trial's row (a pure function of its inputs).
 
+    body : the PartBody, or a :class:`sim.body.ShippedBody` (an executor whose workers may be
+        on other machines: landed in this machine's cache first)
     settled : the task's pose settled by ``Physics.settle_pose``
     """
+    if isinstance(body, ShippedBody):  # on a machine whose cache may lack it
+        body = landed_body(body)
     return run_trial(body, gripper, task.pose_id, task.T_table_part, task.grasp, settings,
                      task.seed, settled=settled)
 
@@ -619,11 +633,12 @@ def simulate(part, grasps: GraspsFile | Plan | Mapping | str | os.PathLike,
             settled = {pose_id: _settle_or_none(physics, body, T_table_part, settings)
                        for pose_id, T_table_part in
                        {t.pose_id: t.T_table_part for t in todo}.items()}
-            args = (physics.run_trial, body, gripper_dict, settings)
+            executor = executor or LocalExecutor(workers)
+            args = (physics.run_trial, ship_body(body) if executor.ships else body,
+                    gripper_dict, settings)
             items = [(task, settled[task.pose_id]) for task in todo]
             try:
-                for index, result in (executor or LocalExecutor(workers)).map(
-                        run_trial_task, args, items):
+                for index, result in executor.map(run_trial_task, args, items):
                     task = todo[index]
                     log.append(make_row(part, grasps, task, flags[task.key[:2]], result, run))
                     if progress:

@@ -8,17 +8,19 @@ import functools
 import json
 import os
 import signal
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from grippers import load_gripper
+from planner.jsonio import write_json_atomic
 from planner.owner.masking import mask_part
 from planner.owner.part import load_part
 from planner.owner.stable_poses import part_stable_poses
 from planner.owner.upload import build_package
 from planner.service.plan import PlanParams, plan_grasps
-from sim.body import prepare_part_body
+from sim.body import ShippedBody, landed_body, prepare_part_body, ship_body
 from sim.executor import RayExecutor, WorkerCrashed
 from sim.simulate import Physics, read_grasps, simulate
 from sim.trial import TrialSettings, run_trial, settle_pose
@@ -49,8 +51,9 @@ def flange(tmp_path_factory, coacd_cache):
     part = load_part("builtin:flange", units="m")
     package = build_package(part, mask_part(part, np.zeros(len(part.mesh.faces), bool),
                                             "delete"), part_stable_poses(part), 0.05)
-    grasps = read_grasps(plan_grasps(package, load_gripper("franka_hand"), PlanParams(n=20)))
-    top = dataclasses.replace(grasps, poses=grasps.poses[:1])
+    plan = plan_grasps(package, load_gripper("franka_hand"), PlanParams(n=20))
+    write_json_atomic(folder / "top.grasps.json", {**plan, "poses": plan["poses"][:1]})
+    top = read_grasps(folder / "top.grasps.json")
     local = simulate(part, top, folder / "local.jsonl", cache_dir=coacd_cache, **RUN)
     return {"part": part, "grasps": top, "folder": folder, "local": local}
 
@@ -95,6 +98,42 @@ def test_without_retries_the_crash_names_its_trials_and_a_rerun_resumes(
     assert rerun.resumed == len(kept) and rerun.recorded == 4 - len(kept)
     by_key = sorted(rerun.rows, key=lambda r: (r["pose_id"], r["grasp_id"], r["repeat"]))
     assert _without_wall_time(by_key) == _without_wall_time(flange["local"].rows)
+
+
+def test_a_shipped_body_lands_in_a_cache_without_it_and_gives_the_same_trial(
+        flange, coacd_cache, tmp_path):
+    """Another machine's cache, lacking the part's entry: the shipped files land there, the
+    same bytes, and a trial on the landed body is the trial on the original."""
+    body = prepare_part_body(flange["part"], cache_dir=coacd_cache)
+    shipped = ship_body(body)
+    entry = Path(body.urdf_path).parent
+    elsewhere = tmp_path / "coacd" / entry.name / Path(body.urdf_path).name
+    moved = ShippedBody(dataclasses.replace(body, urdf_path=str(elsewhere)), shipped.files)
+    landed = landed_body(moved)
+    assert landed.urdf_path == str(elsewhere)
+    assert sorted(p.name for p in elsewhere.parent.iterdir()) == sorted(
+        name for name, _ in shipped.files)
+    for name, data in shipped.files:
+        assert (elsewhere.parent / name).read_bytes() == data == (entry / name).read_bytes()
+    pose = flange["grasps"].poses[0]
+    grasp = pose["grasps"][0]
+    gripper = flange["grasps"].gripper_dict
+    trials = [{k: v for k, v in run_trial(b, gripper, pose["pose_id"], pose["T_table_part"],
+                                          grasp, TrialSettings(), 7).items()
+               if k != "wall_time"} for b in (body, landed)]
+    assert trials[0] == trials[1]
+    assert landed_body(moved) == landed  # landed before: nothing written again
+
+
+def test_ppgp_simulate_on_ray_records_the_local_trials(local_ray, flange, coacd_cache):
+    output = flange["folder"] / "cli.jsonl"
+    result = run_cli("simulate", "builtin:flange", "--units", "m", "--grasps",
+                     flange["folder"] / "top.grasps.json", "--max-grasps", "1", "--repeats",
+                     "2", "--noise", "plan", "--seed", "3", "--cache", coacd_cache,
+                     "--executor", "ray", "-o", output)
+    assert result.exit_code == 0, result.stderr
+    rows = [json.loads(line) for line in output.read_text().splitlines()]
+    assert _without_wall_time(rows) == _without_wall_time(flange["local"].rows[:2])
 
 
 def test_a_ray_address_needs_the_ray_executor(tmp_path):
