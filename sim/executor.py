@@ -62,6 +62,9 @@ class WorkerCrashed(RuntimeError):
         super().__init__(message)
         self.lost = None if lost is None else sorted(lost)
 
+    def __reduce__(self):  # raised in a Ray task, it reaches the driver whole
+        return type(self), (str(self), self.lost)
+
 
 # ------------------------------------------------------------------------------ local
 
@@ -294,11 +297,16 @@ class RayExecutor:
 
     def _get(self, ref, lost: Sequence[int]):
         """``ray.get(ref)``; a task whose worker died more than ``retries`` times becomes
-        :class:`WorkerCrashed` naming the items ``lost`` (the error a Ray task raised is
-        raised as itself)."""
+        :class:`WorkerCrashed` naming the items ``lost``; a user mistake or a worker crash
+        found inside the task is raised as itself (one line, as in a local run), any other
+        error with the task's traceback."""
         ray = _ray()
         try:
             return ray.get(ref)
+        except ray.exceptions.RayTaskError as err:
+            if isinstance(err.cause, (PpgpError, WorkerCrashed)):
+                raise err.cause from None
+            raise
         except (ray.exceptions.WorkerCrashedError, ray.exceptions.NodeDiedError,
                 ray.exceptions.OwnerDiedError) as err:
             raise WorkerCrashed(f"a Ray worker process died abruptly ({type(err).__name__}; "

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from grippers import load_gripper
+from planner.errors import PpgpError
 from planner.jsonio import write_json_atomic
 from planner.owner.masking import mask_part
 from planner.owner.part import load_part
@@ -134,6 +135,13 @@ def test_ppgp_simulate_on_ray_records_the_local_trials(local_ray, flange, coacd_
     assert result.exit_code == 0, result.stderr
     rows = [json.loads(line) for line in output.read_text().splitlines()]
     assert _without_wall_time(rows) == _without_wall_time(flange["local"].rows[:2])
+
+
+def test_a_user_mistake_in_a_ray_task_is_raised_as_itself(local_ray, tmp_path):
+    missing = tmp_path / "missing.grasps.json"
+    with pytest.raises(PpgpError) as err:
+        list(RayExecutor().map(read_grasps, (), [(missing,)]))
+    assert type(err.value) is PpgpError and str(err.value).startswith(f"grasps file {missing}")
 
 
 def test_a_ray_address_needs_the_ray_executor(tmp_path):
