@@ -104,6 +104,10 @@ _EXPORTS = {
     "one_part_campaign": "sim.evaluation.campaign:one_part_campaign",
     "RunOptions": "sim.evaluation.evaluate:RunOptions",
     "evaluate": "sim.evaluation.evaluate:evaluate",
+    # where the work runs (RunOptions.executor, simulate(executor=)): here or on Ray
+    "LocalExecutor": "sim.executor:LocalExecutor",
+    "RayExecutor": "sim.executor:RayExecutor",
+    "ray_executor": "sim.executor:ray_executor",
     # JSON as the CLI writes it
     "to_json": "planner.jsonio:dumps",
     "write_json": "planner.jsonio:write_json_atomic",
