@@ -35,7 +35,7 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
 from dataclasses import dataclass
-from typing import Any, Callable, Iterator, Sequence
+from typing import Any, Callable, Iterable, Iterator, Sequence
 
 from planner.errors import PpgpError
 from planner.validate import pool_size
@@ -146,6 +146,18 @@ class LocalExecutor:
         other in this process."""
         for index, item in enumerate(items):
             yield index, fn(say, progress, *common, *item)
+
+
+def in_order(results: Iterable[tuple[int, Any]]) -> Iterator[Any]:
+    """The values of (index, value) pairs (indices 0, 1, ... in any order) in index order, each
+    as soon as every earlier one is in."""
+    waiting: dict[int, Any] = {}
+    done = 0
+    for index, value in results:
+        waiting[index] = value
+        while done in waiting:
+            yield waiting.pop(done)
+            done += 1
 
 
 # -------------------------------------------------------------------------------- Ray
@@ -280,10 +292,12 @@ class RayExecutor:
                     done = len(items) - len(pending)
                     seconds = time.monotonic() - start
                     left = seconds / done * len(pending)
+                    rate = counts.done / max(seconds, 1e-9)
                     say(f"{done} of {len(items)} parts done; {counts.done} trials done of "
-                        f"{counts.total} started, {counts.done / max(seconds, 1e-9):.2f} trials/s"
+                        f"{counts.total} started, {rate:.2f} trials/s"
                         + (f"; about {left / 60:.1f} min left" if pending else ""))
                     yield index, result
+            self._forward(ray.get(relay.take.remote()), say, counts)  # the last words
         finally:
             ray.kill(relay)
 

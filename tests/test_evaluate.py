@@ -217,6 +217,7 @@ def test_a_local_ray_of_two_cpus_gives_the_local_bytes(campaign, local_ray, coac
     for log in local_logs:
         assert _trial_rows(report / log) == _trial_rows(campaign["report"] / log), log
     assert "2 of 2 parts done" in result.stderr and "trials/s" in result.stderr
+    assert "valve_body: calibration set" in result.stderr  # a part's messages, relayed
 
 
 def test_the_one_part_form_runs_and_refuses_labels_of_another_part(tmp_path, coacd_cache):

@@ -22,7 +22,7 @@ from planner.owner.stable_poses import part_stable_poses
 from planner.owner.upload import build_package
 from planner.service.plan import PlanParams, plan_grasps
 from sim.body import ShippedBody, landed_body, prepare_part_body, ship_body
-from sim.executor import RayExecutor, WorkerCrashed
+from sim.executor import RayExecutor, WorkerCrashed, in_order
 from sim.simulate import Physics, read_grasps, simulate
 from sim.trial import TrialSettings, run_trial, settle_pose
 from tests.conftest import REPO
@@ -142,6 +142,18 @@ def test_a_user_mistake_in_a_ray_task_is_raised_as_itself(local_ray, tmp_path):
     with pytest.raises(PpgpError) as err:
         list(RayExecutor().map(read_grasps, (), [(missing,)]))
     assert type(err.value) is PpgpError and str(err.value).startswith(f"grasps file {missing}")
+
+
+def test_results_in_order_each_as_soon_as_its_predecessors_are_in():
+    arrived = []
+
+    def results():
+        for pair in ((2, "c"), (0, "a"), (3, "d"), (1, "b")):
+            arrived.append(pair[0])
+            yield pair
+
+    assert [(value, list(arrived)) for value in in_order(results())] == [
+        ("a", [2, 0]), ("b", [2, 0, 3, 1]), ("c", [2, 0, 3, 1]), ("d", [2, 0, 3, 1])]
 
 
 def test_a_ray_address_needs_the_ray_executor(tmp_path):

@@ -110,7 +110,7 @@ from sim.evaluation.sensitivity import (
     study_name,
     variant_changes,
 )
-from sim.executor import LocalExecutor, RayExecutor
+from sim.executor import LocalExecutor, RayExecutor, in_order
 from sim.simulate import read_grasps, simulate, summary_of
 from sim.true_collision import TrueCollision
 
@@ -622,10 +622,9 @@ def evaluate(campaign: Campaign, folder: str | Path, options: RunOptions,
                                   workers=executor.inner_workers)
     items = [(i, len(campaign.parts), entry, loaded[i], folder / "work" / entry.name)
              for i, entry in enumerate(campaign.parts)]
-    runs = dict(executor.each(_part_task, (settings, gripper, shipped, studies), items,
-                              options.say, options.progress))
-    for i, entry in enumerate(campaign.parts):
-        run = runs[i]
+    runs = in_order(executor.each(_part_task, (settings, gripper, shipped, studies), items,
+                                  options.say, options.progress))
+    for entry, run in zip(campaign.parts, runs):
         for key, rows in run.studies.items():
             study_rows[key] += rows
         per_part.append(run.metrics)
