@@ -101,6 +101,34 @@ def test_without_retries_the_crash_names_its_trials_and_a_rerun_resumes(
     assert _without_wall_time(by_key) == _without_wall_time(flange["local"].rows)
 
 
+def part_once(say, progress, marker: str, part, grasps, output, cache) -> list[dict]:
+    """A coarse unit of work as a campaign part is one: its trials as nested Ray tasks; the
+    first attempt anywhere kills its own worker process before it starts them."""
+    say(f"{part.name}: started")
+    try:
+        os.close(os.open(marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY))
+    except FileExistsError:
+        run = simulate(part, grasps, output, cache_dir=cache, executor=RayExecutor(),
+                       progress=progress, **{**RUN, "max_grasps": 1})
+        return _without_wall_time(run.rows)
+    os.kill(os.getpid(), signal.SIGKILL)
+    raise AssertionError("unreachable: the process was killed")
+
+
+def test_a_killed_coarse_task_is_retried_and_its_nested_trials_are_the_local_ones(
+        local_ray, flange, coacd_cache):
+    marker = flange["folder"] / "part-killed"
+    said, counted = [], []
+    results = list(RayExecutor().each(
+        part_once, (str(marker),), [(flange["part"], flange["grasps"],
+                                    flange["folder"] / "part.jsonl", coacd_cache)],
+        said.append, lambda done, total: counted.append((done, total))))
+    assert marker.exists()
+    assert results == [(0, _without_wall_time(flange["local"].rows[:2]))]
+    assert "flange: started" in said and any(m.startswith("1 of 1 parts done") for m in said)
+    assert counted[0] == (0, 2) and sum(done for done, _ in counted) == 2
+
+
 def test_a_shipped_body_lands_in_a_cache_without_it_and_gives_the_same_trial(
         flange, coacd_cache, tmp_path):
     """Another machine's cache, lacking the part's entry: the shipped files land there, the
