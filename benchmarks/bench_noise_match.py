@@ -29,11 +29,11 @@ import numpy as np
 
 from grippers import ParallelJawGripper
 from planner.package import read_package
-from planner.service.collision import CollisionChecker
 from planner.service.params import RobustnessParams
 from planner.service.rays import RayScene
 from planner.service.robustness import probability_success
 from sim.evaluation.calibration import calibration_report, paired_auc_difference
+from sim.evaluation.comparators import plan_checker
 
 NOISE_KEYS = {"sigma_gripper_translation": "gripper_translation_sigma",
               "sigma_gripper_rotation": "gripper_rotation_sigma",
@@ -51,14 +51,11 @@ def _scores(folder: Path, method: str, rows: list[dict], samples: int) -> dict:
     """{(pose_id, grasp_id): (p_f, p_s)} at the noise of ``rows`` (one execution, one noise)."""
     plan = json.loads((folder / f"tau0.{method}.grasps.json").read_text())
     package = read_package(folder / f"{method}.ppgp")
-    parameters = plan["parameters"]
     noise = rows[0]["noise"]
     params = RobustnessParams(samples=samples,
                               **{field: noise[key] for field, key in NOISE_KEYS.items()})
-    checker = CollisionChecker(package.vertices, package.faces,
-                               ParallelJawGripper.from_dict(plan["gripper"]),
-                               backoff=parameters["backoff"], clearance=parameters["clearance"],
-                               margin=parameters["clearance_margin"])
+    checker = plan_checker(package, ParallelJawGripper.from_dict(plan["gripper"]),
+                           plan["parameters"])
     scene = RayScene(package.vertices, package.faces)
     wanted = defaultdict(set)
     for r in rows:

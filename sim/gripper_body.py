@@ -95,6 +95,16 @@ def drive_mass(gripper: ParallelJawGripper, time_step: float,
     return max(own, min(drive, MAX_MASS_RATIO * float(part_mass)))
 
 
+def finger_drive(gripper: ParallelJawGripper, time_step: float, flight_speed: float,
+                 part_mass: float) -> tuple[float, float | None]:
+    """``(finger_mass, speed_limit)`` for :class:`GripperBody` on a part of ``part_mass`` kg:
+    the :func:`drive_mass`, and :data:`FINGER_SPEED_LIMIT` when the part's mass capped it
+    (None otherwise: PyBullet's own limit, the trials of before)."""
+    mass = drive_mass(gripper, time_step, flight_speed, part_mass)
+    capped = mass < drive_mass(gripper, time_step, flight_speed)
+    return mass, FINGER_SPEED_LIMIT if capped else None
+
+
 def gripper_urdf_path(gripper: ParallelJawGripper, folder: str | Path) -> str:
     """Path of the gripper's URDF under ``folder`` (written once, named by its content hash)."""
     text = urdf_string(gripper)

@@ -126,9 +126,8 @@ from sim.gripper_body import (
     DEFAULT_FLIGHT_SPEED,
     DEFAULT_GEAR_FORCE,
     DEFAULT_PALM_FORCE,
-    FINGER_SPEED_LIMIT,
     GripperBody,
-    drive_mass,
+    finger_drive,
     gripper_urdf_path,
 )
 from sim.perturbation import Perturbation, draw
@@ -467,11 +466,10 @@ def pregrasp_scene(body: PartBody, g: ParallelJawGripper, settled: dict,
     T_pre = T_grasp.copy()
     T_pre[:3, 3] -= s.approach_distance * T_grasp[:3, 2]
     opening = min(width + s.clearance, g.max_opening)
-    mass = drive_mass(g, s.time_step, s.flight_speed, body.mass)
-    light = mass < drive_mass(g, s.time_step, s.flight_speed)  # the drive capped by the part
+    mass, speed_limit = finger_drive(g, s.time_step, s.flight_speed, body.mass)
     hand = GripperBody(world.client, g, gripper_urdf_path(g, _gripper_folder(body)), T_pre, opening,
                        palm_force=s.palm_force, gear_force=s.gear_force,
-                       finger_mass=mass, speed_limit=FINGER_SPEED_LIMIT if light else None)
+                       finger_mass=mass, speed_limit=speed_limit)
     return Pregrasp(world, plane, part, hand, T_rest, T_part, T_grasp, perturbation.mu)
 
 

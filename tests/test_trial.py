@@ -536,7 +536,7 @@ def test_the_drive_mass_never_outweighs_a_light_part_by_more_than_the_ratio():
     """The simulated finger: 70 N * (1/240 s) / (5 m/s) = 58 g on a heavy part, twice the
     part's mass on a light one, and never lighter than the 12 g finger itself."""
     from grippers import box_masses
-    from sim.gripper_body import MAX_MASS_RATIO, drive_mass
+    from sim.gripper_body import FINGER_SPEED_LIMIT, MAX_MASS_RATIO, drive_mass, finger_drive
 
     own = float(np.min(box_masses(FRANKA)[1:]))
     full = FRANKA.max_grip_force * SETTINGS.time_step / SETTINGS.flight_speed
@@ -545,6 +545,11 @@ def test_the_drive_mass_never_outweighs_a_light_part_by_more_than_the_ratio():
     assert drive_mass(FRANKA, SETTINGS.time_step, part_mass=0.02) == pytest.approx(
         MAX_MASS_RATIO * 0.02)
     assert drive_mass(FRANKA, SETTINGS.time_step, part_mass=0.001) == pytest.approx(own)
+    # a capped drive gets the speed clamp, a full one PyBullet's own limit
+    assert finger_drive(FRANKA, SETTINGS.time_step, SETTINGS.flight_speed, 1.0) == (
+        pytest.approx(full), None)
+    assert finger_drive(FRANKA, SETTINGS.time_step, SETTINGS.flight_speed, 0.02) == (
+        pytest.approx(MAX_MASS_RATIO * 0.02), FINGER_SPEED_LIMIT)
 
 
 @pytest.mark.shared_parts

@@ -50,6 +50,15 @@ KEPT = ("auc", "auc_within_part", "spearman")
 """The statistics of each score's report kept in metrics.json (with ``per_part``)."""
 
 
+def plan_checker(package: UploadPackage, gripper: ParallelJawGripper,
+                 parameters: dict) -> CollisionChecker:
+    """The collision checker a plan used: on ``package`` with ``gripper`` and the back-off,
+    jaw clearance and clearance margin of the plan's ``parameters`` (grasps.json)."""
+    return CollisionChecker(package.vertices, package.faces, gripper,
+                            backoff=parameters["backoff"], clearance=parameters["clearance"],
+                            margin=parameters["clearance_margin"])
+
+
 def grasp_scores(package: UploadPackage, gripper: ParallelJawGripper, plan: dict, grasps,
                  seed: int, method: str) -> dict[tuple[int, int], dict]:
     """``{(pose_id, grasp_id): {"force_closure", "epsilon", "p_s"}}`` of every grasp of
@@ -63,10 +72,7 @@ def grasp_scores(package: UploadPackage, gripper: ParallelJawGripper, plan: dict
     computed = parameters.get("metric", "pf") != "ps"
     if computed:
         scene = RayScene(package.vertices, package.faces)
-        checker = CollisionChecker(package.vertices, package.faces, gripper,
-                                   backoff=parameters["backoff"],
-                                   clearance=parameters["clearance"],
-                                   margin=parameters["clearance_margin"])
+        checker = plan_checker(package, gripper, parameters)
     scores = {}
     for pose in grasps.poses:
         chosen = pose["grasps"]

@@ -404,10 +404,9 @@ def _comparators_csv(comparators: dict, points: list[tuple[str, dict]]) -> str:
     return _csv_text(header, rows)
 
 
-def _sensitivity_comparators(sensitivity: dict | None) -> list[tuple[str, dict]]:
-    """(``variable=value``, comparators) of each sensitivity point that has them."""
-    return [(f"{p['variable']}={p['value']:g}", p["comparators"])
-            for p in (sensitivity or {}).get("points", []) if p.get("comparators")]
+def _scored_points(sensitivity: dict | None) -> list[dict]:
+    """The sensitivity points that have comparators (metrics.json of before had none)."""
+    return [p for p in (sensitivity or {}).get("points", []) if p.get("comparators")]
 
 
 def _comparators_section(comparators: dict, sensitivity: dict | None) -> list[_Block]:
@@ -439,9 +438,7 @@ def _comparators_section(comparators: dict, sensitivity: dict | None) -> list[_B
               "resamples):", gains,
               "AUC within each part (all methods):", per_part]
     settings = sensitivity["baseline"]["settings"] if sensitivity else {}
-    for point in (sensitivity or {}).get("points", []):
-        if not point.get("comparators"):
-            continue
+    for point in _scored_points(sensitivity):
         c = point["comparators"]["pooled"]
         name = point_name(point["variable"], point["value"], settings)
         blocks += [f"The same grasps against the trials at {name} ({c['trials']} trials, all "
@@ -645,7 +642,8 @@ def write_report(folder: str | os.PathLike, metrics: dict, timings: dict | None 
     comparators = metrics["calibration"].get("comparators")
     if comparators:
         tables["comparators.csv"] = _comparators_csv(
-            comparators, _sensitivity_comparators(metrics.get("sensitivity")))
+            comparators, [(f"{p['variable']}={p['value']:g}", p["comparators"])
+                          for p in _scored_points(metrics.get("sensitivity"))])
     else:
         (folder / "comparators.csv").unlink(missing_ok=True)  # of an earlier run
     if metrics.get("sensitivity"):
