@@ -71,6 +71,27 @@ label $PARTS/so101_motor_holder.stl so101_motor_holder \
 # millimetres: the servo pocket at the -x end (with its vent grid)
 label $PARTS/so101_upper_arm.stl so101_upper_arm --box -65.2 -1 -36 -38 25 32
 
+# ---- catalogue: the other 18 shared parts, a box over the first third of the longest axis ---
+# (the zone tests/test_privacy_end_to_end.py masks; campaigns/catalogue.toml)
+label $PARTS/tm_angle_block.stl tm_angle_block --box -0.683 -0.014 -1.366 0.683 1.014 -0.901
+label $PARTS/tm_toothed_ring.ply tm_toothed_ring --box -61.2 -1.2 -61.2 -20.0 11.2 61.2
+label $PARTS/tm_octagonal_pocket_bracket.stl tm_octagonal_pocket_bracket --box -0.0023 -0.0023 -0.0023 0.0762 0.1670 0.0182
+label $PARTS/tm_dowel_pin.stl tm_dowel_pin --box -3.1 -3.1 -0.6 3.1 3.1 20.3
+label $PARTS/ariac_gear.stl ariac_gear --box -0.0400 -0.0400 -0.0008 -0.0131 0.0400 0.0126
+label $PARTS/ariac_pulley.stl ariac_pulley --box -0.1193 -0.1193 -0.0031 0.1193 -0.0390 0.0734
+label $PARTS/ariac_piston_rod.stl ariac_piston_rod --box -0.0313 -0.0274 -0.0016 0.0313 0.0280 0.0092
+label $PARTS/ariac_disk.stl ariac_disk --box -0.0640 -0.0640 -0.0013 -0.0209 0.0640 0.0294
+label $PARTS/ariac_pump_body.stl ariac_pump_body --box -0.0533 -0.0561 0.0039 0.0520 -0.0183 0.1161
+label $PARTS/odri_stopper_bracket.stl odri_stopper_bracket --box -0.5 -0.5 -0.5 33.5 17.0 14.5
+label $PARTS/odri_stand_fork.stl odri_stand_fork --box -21.2 -61.7 -16.2 21.2 -20.2 31.2
+label $PARTS/odri_camera_mount.stl odri_camera_mount --box -28.0 -70.2 -57.6 28.0 -34.3 36.4
+label $PARTS/odri_frame_connector.stl odri_frame_connector --box -57.3 -51.1 -26.1 -18.7 51.1 21.1
+label $PARTS/odri_solo12_upper_leg.stl odri_solo12_upper_leg --box -0.0242 -0.0034 -0.1840 0.0242 0.0394 -0.1162
+label $PARTS/so101_leader_handle.stl so101_leader_handle --box -94.8 -13.4 35.8 -64.5 13.4 97.6
+label $PARTS/so_d435_wrist_mount.stl so_d435_wrist_mount --box -17.4 173.7 291.7 9.7 212.0 359.2
+label $PARTS/gello_gripper_handle.stl gello_gripper_handle --box -73.9 -22.4 -21.9 -43.0 52.5 21.9
+label $PARTS/koch_shoulder_to_elbow.stl koch_shoulder_to_elbow --box -23.3 -14.3 -14.3 23.3 31.0 14.3
+
 # ---- nested sequences (Figure 6): features 1, 1+2, ..., 1..5 -------------------------------
 # notch; cross bore along y; counterbored holes row y = +1; row y = -1; raised slotted platform
 nested $PARTS/tm_featuretype.stl tm_featuretype \

@@ -7,7 +7,8 @@ work item, never from the order or the place it ran in). Two kinds of work:
 - :meth:`~LocalExecutor.map`: leaf work, ``fn(*common, *item)`` for each item (the physics
   trials of :func:`sim.simulate.simulate`). :class:`LocalExecutor` runs them in this process
   (``workers == 1``, in item order) or in a pool of ``workers`` processes started with
-  ``spawn`` (one BLAS thread each, at most ``2 * workers`` in flight, results as they finish);
+  ``spawn`` (one BLAS thread each, at most ``2 * workers`` in flight, results as they finish;
+  the pool is kept for the next call);
   :class:`RayExecutor` runs them as Ray tasks of ``batch`` items each (one CPU each, retried
   when their worker process dies), results in item order.
 - :meth:`~LocalExecutor.each`: coarse work that itself uses the executor (the parts of a
@@ -87,6 +88,35 @@ def _exit_with_parent(parent: int) -> None:
     os._exit(1)
 
 
+_POOLS: dict[tuple[int, int], ProcessPoolExecutor] = {}
+"""The spawn pools of :meth:`LocalExecutor.map` by (owning process id, size), kept from one
+call to the next (a campaign maps trials dozens of times; a spawned worker takes over a second
+to import PyBullet and the planner) until an error closes one or the process exits."""
+
+
+def _spawn_pool(workers: int) -> ProcessPoolExecutor:
+    """This process's live spawn pool of ``workers`` processes (one BLAS thread each, each
+    exiting with this process), started on first use."""
+    key = (os.getpid(), workers)
+    pool = _POOLS.get(key)
+    if pool is None:
+        with single_threaded_children():
+            pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
+                                       initializer=_init_worker, initargs=(os.getpid(),))
+            # processes start on demand, inheriting the environment then: start them all now
+            wait([pool.submit(os.getpid) for _ in range(workers)])
+        _POOLS[key] = pool
+    return pool
+
+
+def _close_pool(workers: int) -> None:
+    """Shut down and forget this process's pool of ``workers`` (its queued work cancelled, its
+    running work waited for), so the next map starts from fresh processes."""
+    pool = _POOLS.pop((os.getpid(), workers), None)
+    if pool is not None:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
 @dataclass(frozen=True)
 class LocalExecutor:
     """This machine: ``workers`` processes for leaf work (1: this process), coarse work one
@@ -114,30 +144,30 @@ class LocalExecutor:
             return
         queue = iter(enumerate(items))
         pending: dict = {}
-        context = multiprocessing.get_context("spawn")
-        with single_threaded_children():
-            pool = ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker,
-                                       initargs=(os.getpid(),))
-            try:
-                def fill():
-                    while len(pending) < 2 * workers:
-                        index, item = next(queue, (None, None))
-                        if index is None:
-                            return
-                        pending[pool.submit(fn, *common, *item)] = index
+        pool = _spawn_pool(workers)
+        finished = False
+        try:
+            def fill():
+                while len(pending) < 2 * workers:
+                    index, item = next(queue, (None, None))
+                    if index is None:
+                        return
+                    pending[pool.submit(fn, *common, *item)] = index
 
+            fill()
+            while pending:
+                done, _ = wait(pending, return_when=FIRST_COMPLETED)
+                for future in sorted(done, key=pending.get):
+                    result = future.result()
+                    yield pending.pop(future), result
                 fill()
-                while pending:
-                    done, _ = wait(pending, return_when=FIRST_COMPLETED)
-                    for future in sorted(done, key=pending.get):
-                        result = future.result()
-                        yield pending.pop(future), result
-                    fill()
-            except BrokenProcessPool:
-                raise WorkerCrashed("a worker process died abruptly",
-                                    list(pending.values())) from None
-            finally:
-                pool.shutdown(wait=True, cancel_futures=True)
+            finished = True
+        except BrokenProcessPool:
+            raise WorkerCrashed("a worker process died abruptly",
+                                list(pending.values())) from None
+        finally:
+            if not finished:  # a crash, an error, or a consumer that stopped early
+                _close_pool(workers)
 
     def each(self, fn: Callable, common: tuple, items: Sequence[tuple],
              say: Callable[[str], None], progress: Callable[[int, int], None] | None,

@@ -15,6 +15,7 @@ PATH as :data:`BROWSER`); without it they skip with one line, and ``PPGP_REQUIRE
 from __future__ import annotations
 
 import csv
+import fcntl
 import os
 import shutil
 from pathlib import Path
@@ -87,7 +88,7 @@ def pytest_configure(config) -> None:
         raise pytest.UsageError(f"{BROWSER_ENV}=1 and {NO_BROWSER}")
 
 
-LONGEST_FIRST = ("test_evaluate.py", "test_privacy_end_to_end.py", "test_simulate.py",
+LONGEST_FIRST = ("test_evaluate.py", "test_evaluate_on_ray.py", "test_privacy_end_to_end.py", "test_simulate.py",
                  "test_plan.py", "test_api.py", "test_cli.py", "test_sensitivity.py",
                  "test_without_shared_parts.py",
                  "test_masking.py", "test_trial.py")
@@ -124,12 +125,38 @@ def coacd_cache(tmp_path_factory) -> Path:
     """One coacd cache for the whole run (shared by pytest-xdist's workers: an entry is complete
     once its manifest is written, and concurrent writers write the same bytes atomically), so
     each part is decomposed about once, never into the user's ~/.cache."""
-    root = tmp_path_factory.getbasetemp()
-    if os.environ.get("PYTEST_XDIST_WORKER"):  # one cache for all the workers of the run
-        root = root.parent
-    path = root / "coacd-cache"
+    path = _run_root(tmp_path_factory) / "coacd-cache"
     path.mkdir(exist_ok=True)
     return path
+
+
+def _run_root(tmp_path_factory) -> Path:
+    """The folder every pytest-xdist worker of this run shares (the base temp's parent under
+    xdist, else the base temp)."""
+    root = tmp_path_factory.getbasetemp()
+    return root.parent if os.environ.get("PYTEST_XDIST_WORKER") else root
+
+
+@pytest.fixture(scope="session")
+def ci_campaign_report(tmp_path_factory, coacd_cache) -> Path:
+    """The report folder of one local run of campaigns/ci.toml (``--workers 2``), made once for
+    the whole run: the first worker to ask runs it under a file lock, the others wait for it
+    and read the same folder (test_evaluate.py resumes a copy of it; test_evaluate_on_ray.py
+    runs the campaign on Ray meanwhile and compares). Read it, never change it."""
+    from tests.helpers import run_cli
+
+    root = _run_root(tmp_path_factory)
+    report, done = root / "ci-campaign" / "report", root / "ci-campaign.done"
+    with open(root / "ci-campaign.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not done.exists():
+            shutil.rmtree(report.parent, ignore_errors=True)
+            result = run_cli("evaluate", REPO / "campaigns" / "ci.toml", "--workers", "2",
+                             "--cache", coacd_cache, "-o", report)
+            assert result.exit_code == 0, result.stderr
+            (report.parent / "stderr.txt").write_text(result.stderr)
+            done.touch()
+    return report
 
 
 @pytest.fixture(scope="module")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import shutil
 
 import numpy as np
 import pytest
@@ -21,15 +22,12 @@ BASELINE = REPO / "campaigns" / "ci-baseline.json"
 
 
 @pytest.fixture(scope="module")
-def campaign(tmp_path_factory, coacd_cache):
-    """The CI campaign (campaigns/ci.toml) run twice into the same folder: the second run
-    resumes, from trial logs put in reverse order (they are in completion order, which depends
-    on the workers, so the report must not depend on it)."""
+def campaign(tmp_path_factory, ci_campaign_report, coacd_cache):
+    """The CI campaign (campaigns/ci.toml, run once for the whole test run) copied and run
+    again into the copy: the second run resumes, from trial logs put in reverse order (they are
+    in completion order, which depends on the workers, so the report must not depend on it)."""
     folder = tmp_path_factory.mktemp("campaign")
-    command = ("evaluate", CAMPAIGN, "--workers", "2", "--cache", coacd_cache,
-               "-o", folder / "report")
-    first = run_cli(*command)
-    assert first.exit_code == 0, first.stderr
+    shutil.copytree(ci_campaign_report, folder / "report")  # modification times kept
     metrics_bytes = (folder / "report" / "metrics.json").read_bytes()
     executable = folder / "report" / "work" / "flange" / "executable.json"
     stamp = executable.stat().st_mtime_ns
@@ -37,9 +35,11 @@ def campaign(tmp_path_factory, coacd_cache):
     for log in logs:
         lines = log.read_text().splitlines(keepends=True)
         log.write_text("".join(reversed(lines)))
-    second = run_cli(*command)
+    second = run_cli("evaluate", CAMPAIGN, "--workers", "2", "--cache", coacd_cache,
+                     "-o", folder / "report")
     assert second.exit_code == 0, second.stderr
-    return {"folder": folder, "report": folder / "report", "first": first, "second": second,
+    return {"folder": folder, "report": folder / "report", "second": second,
+            "first_stderr": (ci_campaign_report.parent / "stderr.txt").read_text(),
             "metrics": json.loads(metrics_bytes), "metrics_bytes": metrics_bytes,
             "rerun_bytes": (folder / "report" / "metrics.json").read_bytes(),
             "reversed_logs": len(logs),
@@ -56,7 +56,7 @@ def test_a_rerun_reuses_the_stages_and_gives_the_same_bytes(campaign):
                  "figure7_flange.png", "figure6_privacy.png", "figure6_robustness.png",
                  "calibration.png", "timings.json"):
         assert (report / name).is_file(), name
-    assert "index.html" in campaign["first"].stderr
+    assert "index.html" in campaign["first_stderr"]
 
 
 def test_supersets_never_collide_with_the_true_part_and_coverage_is_a_fraction(campaign):
@@ -182,42 +182,6 @@ def test_the_ci_campaign_meets_its_committed_baseline(campaign):
     path.write_text(json.dumps(worse))
     result = run_cli("regress", path, "--baseline", metrics)
     assert result.exit_code == 1 and "flange" in result.stdout and "hull" in result.stdout
-
-
-REPORT_FILES = ("table1.csv", "per_part.csv", "coverage_poses.csv", "calibration.csv",
-                "calibration_grasps.csv", "comparators.csv", "summary.md", "calibration.png",
-                "figure6_privacy.png", "figure6_robustness.png", "figure7_flange.png",
-                "figure7_valve_body.png")
-
-
-def _trial_rows(log) -> list[dict]:
-    """A trial log's rows without ``wall_time`` (seconds measured), in task order."""
-    rows = [json.loads(line) for line in log.read_text().splitlines() if line.strip()]
-    for row in rows:
-        del row["wall_time"]
-    return sorted(rows, key=lambda r: (r["pose_id"], r["grasp_id"], r["repeat"]))
-
-
-def test_a_local_ray_of_two_cpus_gives_the_local_bytes(campaign, local_ray, coacd_cache,
-                                                       tmp_path):
-    """The campaign on Ray (a task per part, its trials tasks of a few each) against the local
-    run of the fixture (2 processes): the same metrics.json, CSVs and figures, byte for byte,
-    and the same trials in every log."""
-    report = tmp_path / "ray"
-    result = run_cli("evaluate", CAMPAIGN, "--executor", "ray", "--cache", coacd_cache,
-                     "-o", report)
-    assert result.exit_code == 0, result.stderr
-    assert (report / "metrics.json").read_bytes() == campaign["metrics_bytes"]
-    for name in REPORT_FILES:
-        assert (report / name).read_bytes() == (campaign["report"] / name).read_bytes(), name
-    local_logs = sorted(p.relative_to(campaign["report"])
-                        for p in (campaign["report"] / "work").rglob("*.trials.jsonl"))
-    assert local_logs == sorted(p.relative_to(report)
-                                for p in (report / "work").rglob("*.trials.jsonl"))
-    for log in local_logs:
-        assert _trial_rows(report / log) == _trial_rows(campaign["report"] / log), log
-    assert "2 of 2 parts done" in result.stderr and "trials/s" in result.stderr
-    assert "valve_body: calibration set" in result.stderr  # a part's messages, relayed
 
 
 def test_the_one_part_form_runs_and_refuses_labels_of_another_part(tmp_path, coacd_cache):
