@@ -54,8 +54,7 @@ def _scores(folder: Path, method: str, rows: list[dict], samples: int) -> dict:
     noise = rows[0]["noise"]
     params = RobustnessParams(samples=samples,
                               **{field: noise[key] for field, key in NOISE_KEYS.items()})
-    checker = plan_checker(package, ParallelJawGripper.from_dict(plan["gripper"]),
-                           plan["parameters"])
+    gripper = ParallelJawGripper.from_dict(plan["gripper"])
     scene = RayScene(package.vertices, package.faces)
     wanted = defaultdict(set)
     for r in rows:
@@ -70,6 +69,7 @@ def _scores(folder: Path, method: str, rows: list[dict], samples: int) -> dict:
             return np.array([g[key] for g in chosen], dtype=np.float64)
 
         rng = np.random.default_rng([pose["pose_id"], len(chosen)])
+        checker = plan_checker(package, gripper, plan["parameters"], pose)
         p_f, p_s = probability_success(scene, package.roles, checker, stack("center"),
                                        stack("axis"), stack("width"), pose["T_table_part"],
                                        params, rng)

@@ -11,6 +11,7 @@ import pytest
 
 from planner.errors import PpgpError
 from planner.owner.part import load_part
+from planner.service.params import DEFAULT_MARGIN
 from sim.evaluation.campaign import DEFAULT_GRID, Settings, one_part_campaign, read_campaign
 from tests.helpers import assert_user_error, run_cli
 
@@ -75,7 +76,7 @@ def test_the_planner_keys_are_read_and_reach_the_plan_parameters(tmp_path):
     text = GOOD.replace("tau = 0.2\n", "tau = 0.2\nmetric = 'ps'\nclearance_margin = 0\n")
     s = read_campaign(_write(tmp_path, text)).settings
     assert (s.metric, s.clearance_margin) == ("ps", 0.0) and isinstance(s.clearance_margin, float)
-    assert (Settings().metric, Settings().clearance_margin) == ("pf", 0.0)
+    assert (Settings().metric, Settings().clearance_margin) == ("pf", DEFAULT_MARGIN)
     s = replace(s, clearance_margin=0.002)
     params = _PartEvaluation.params(SimpleNamespace(settings=s, options=RunOptions(seed=3)))
     assert (params.metric, params.clearance_margin, params.n, params.seed) == ("ps", 0.002,

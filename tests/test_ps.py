@@ -14,7 +14,7 @@ from planner.owner.masking import mask_part
 from planner.owner.part import load_part
 from planner.owner.stable_poses import part_stable_poses
 from planner.owner.upload import build_package
-from planner.package import write_package
+from planner.package import read_package, write_package
 from planner.roles import ROLE_PUBLIC
 from planner.service.collision import CollisionChecker
 from planner.service.plan import BLOCK, PlanParams, _candidates, plan_grasps
@@ -25,6 +25,7 @@ from planner.service.robustness import (
     force_closure,
     probability_success,
 )
+from tests.conftest import REPO, shared_path
 from tests.helpers import assert_user_error, run_cli
 
 GRIPPER = load_gripper("franka_hand")  # fingers 54 x 20 x 12 mm, tips 9 mm below the centre
@@ -159,7 +160,7 @@ def test_a_ps_plan_ranks_by_p_s_records_both_and_its_noise_model(bracket):
     document = plan_grasps(package, GRIPPER, PlanParams(n=40, metric="ps"))
     assert document["parameters"]["metric"] == "ps"
     assert document["parameters"]["robustness"]["object_noise"] == "in_plane"
-    assert document["parameters"]["clearance_margin"] == PlanParams().clearance_margin == 0.0
+    assert document["parameters"]["clearance_margin"] == PlanParams().clearance_margin == 0.002
     grasps = [g for pose in document["poses"] for g in pose["grasps"]]
     assert grasps
     for pose in document["poses"]:
@@ -198,3 +199,36 @@ def test_ps_same_seed_same_bytes_and_workers_do_not_matter(bracket_file, tmp_pat
 def test_bad_metric_or_margin_give_one_line(bracket_file, tmp_path, args, fragment):
     assert_user_error(run_cli("plan", bracket_file, *args, "-o", tmp_path / "g.json"), fragment)
     assert not (tmp_path / "g.json").exists()
+
+
+@pytest.mark.shared_parts
+@pytest.mark.parametrize("metric", ["pf", "ps"])
+def test_a_pose_the_margin_blocks_is_planned_without_it_and_says_so(metric, tmp_path):
+    """ariac_gasket with its hole boxed (shared12's label, bbox) lying flat: a 2 mm margin
+    blocks every candidate, so those poses are planned without it (``clearance_margin`` 0,
+    with grasps); in its other poses the margin is kept and each grasp's sweep clears the
+    masked part by it."""
+    made = run_cli("mask", shared_path("ariac_gasket"), "--units", "m", "--method", "bbox",
+                   "--labels", REPO / "campaigns" / "labels" / "ariac_gasket.labels.json",
+                   "-o", tmp_path / "gasket.ppgp")
+    assert made.exit_code == 0, made.stderr
+    package = read_package(tmp_path / "gasket.ppgp")
+    params = PlanParams(n=20, metric=metric, min_prob=0.04, clearance_margin=0.002)
+    document = plan_grasps(package, GRIPPER, params)
+    candidates, _ = _candidates(package, GRIPPER, params, np.random.SeedSequence(0).spawn(4))
+    strict = CollisionChecker(package.vertices, package.faces, GRIPPER, margin=0.002)
+    kept = 0
+    for pose in document["poses"]:
+        assert pose["grasps"], pose["pose_id"]
+        T = np.array(pose["T_table_part"])
+        if pose["clearance_margin"] == 0.0:
+            _, _, frames, _ = strict.grasp_frames(candidates.centers, candidates.axes,
+                                                  candidates.widths, T)
+            assert not strict.check(frames, candidates.widths, T).free.any()
+        else:
+            assert pose["clearance_margin"] == 0.002
+            kept += 1
+            widths = np.array([g["width"] for g in pose["grasps"]])
+            frames = np.array([g["T_part_gripper"] for g in pose["grasps"]])
+            assert strict.check(frames, widths, T).free.all()
+    assert kept and kept < len(document["poses"])

@@ -29,13 +29,14 @@ DEFAULT_BACKOFF = 0.10
 DEFAULT_CLEARANCE = 0.01
 """Extra jaw opening over the grasp width (m), split evenly between the two fingers."""
 
-DEFAULT_MARGIN = 0.0
+DEFAULT_MARGIN = 0.002
 """How far (m) the grown gripper boxes keep the approach from the masked surface in planning
 (``--clearance-margin``; the table is an exact plane in physics too, so the margin is not kept
 from it: :mod:`planner.service.collision`). The physics body's convex pieces bulge 0.4-2.4 mm
-past the true surface, which argues for about 2 mm; beside the part the margin costs grasps
-(ariac_gear, 78.4 mm across its teeth, has 0.8 mm of standoff per side in franka's 80 mm
-stroke), so the default stays 0 until shared12 measures it (docs/method.md)."""
+past the true surface; at 2 mm the bbox and hull approach collisions of shared12 in physics
+fell from 1.25 % and 0.0 % to 0.0 % (docs/results.md). A pose where the margin blocks every
+candidate (ariac_gasket lying flat: its rim is thinner than the fingers' reach) is planned
+without it, and its grasps.json pose records ``clearance_margin`` 0."""
 
 OBJECT_NOISE = {"pf": "isotropic", "ps": "in_plane"}
 """The object noise model of each metric: P_F perturbs the object in 3-D about its centre of
@@ -105,7 +106,7 @@ class PlanParams:
     clearance : float, jaw opening beyond the grasp width (m)
     clearance_margin : float >= 0, how far the swept gripper boxes keep from the masked surface
         (m), in the nominal check and in P_S (each box grown by it on every side; not from the
-        table)
+        table); waived for a pose where it blocks every candidate
     seed : int >= 0
     robustness : RobustnessParams (samples, mu, sigmas)
     """

@@ -48,7 +48,7 @@ import math
 import os
 import time
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable
 
 import numpy as np
@@ -331,6 +331,26 @@ def _grasp_records(pose, chosen: np.ndarray, contacts: np.ndarray, normals: np.n
     ]
 
 
+def _none_free(counts: dict) -> bool:
+    """Whether a pose's walk found every candidate blocked (a rejection flag on each: the
+    walk then went through all of them, as it stops only at ``n`` accepted grasps). Robustness
+    plays no part, so the margin is waived for the same poses at every tau."""
+    return 0 < counts["evaluated"] == sum(counts[name] for name in FLAG_NAMES)
+
+
+def _without_margin(package, candidates, gripper, params: PlanParams, streams, workers: int,
+                    cache: _Robustness) -> tuple[CollisionChecker, _Robustness]:
+    """The collision checker and robustness of a pose planned without the clearance margin:
+    with ``pf`` the same robustness (P_F does not depend on the pose or the margin), with
+    ``ps`` its own (P_S tests each sample's approach, with the margin or without)."""
+    params = replace(params, clearance_margin=0.0)
+    checker = CollisionChecker(package.vertices, package.faces, gripper,
+                               backoff=params.backoff, clearance=params.clearance)
+    if params.metric == "pf":
+        return checker, cache
+    return checker, _Robustness(package, candidates, gripper, params, streams, workers, checker)
+
+
 def plan_grasps(package: UploadPackage, gripper: ParallelJawGripper, params: PlanParams,
                 workers: int = 1, timing: bool = False,
                 progress: Callable[[int, int], None] | None = None,
@@ -356,23 +376,36 @@ def plan_grasps(package: UploadPackage, gripper: ParallelJawGripper, params: Pla
                                backoff=params.backoff, clearance=params.clearance,
                                margin=params.clearance_margin)
     cache = _Robustness(package, candidates, gripper, params, streams, workers, checker)
+    without = []  # (checker, robustness) without the margin, made when a pose needs them
     poses = planned_poses(package, params.min_prob)
     total = len(candidates.widths)
+    step = (lambda k: progress(k, total)) if progress else (lambda k: None)
     records = []
     if poses_done:
         poses_done(0, len(poses))
     try:
         for index, pose in poses:
             start = time.perf_counter()
-            cache.begin_pose(index, pose)
+            margin, pose_checker, pose_cache = params.clearance_margin, checker, cache
+            pose_cache.begin_pose(index, pose)
             chosen, contacts, normals, counts = _plan_pose(
-                pose, candidates, cache, checker, params, gripper.max_opening, workers,
-                (lambda k: progress(k, total)) if progress else (lambda k: None))
-            grasps = _grasp_records(pose, chosen, contacts, normals, candidates, cache)
+                pose, candidates, pose_cache, checker, params, gripper.max_opening, workers,
+                step)
+            if margin > 0 and _none_free(counts):  # the margin leaves no way in: waive it
+                if not without:
+                    without.extend(_without_margin(package, candidates, gripper, params,
+                                                   streams, workers, cache))
+                margin, (pose_checker, pose_cache) = 0.0, without
+                pose_cache.begin_pose(index, pose)
+                chosen, contacts, normals, counts = _plan_pose(
+                    pose, candidates, pose_cache, pose_checker, params, gripper.max_opening,
+                    workers, step)
+            grasps = _grasp_records(pose, chosen, contacts, normals, candidates, pose_cache)
             records.append({
                 "pose_id": pose.id,
                 "probability": pose.probability,
                 "T_table_part": pose.T_table_part,
+                "clearance_margin": margin,
                 "counts": counts,
                 "seconds": round(time.perf_counter() - start, 3) if timing else None,
                 "grasps": grasps,
@@ -381,6 +414,8 @@ def plan_grasps(package: UploadPackage, gripper: ParallelJawGripper, params: Pla
                 poses_done(len(records), len(poses))
     finally:
         cache.close()
+        if without and without[1] is not cache:
+            without[1].close()
     return {
         "format": FORMAT,
         "package_sha256": package_sha256(package),

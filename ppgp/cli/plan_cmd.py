@@ -152,5 +152,14 @@ def _report(document: dict, output) -> None:
             f"from {k['evaluated']} candidates ({k['table_collision']} hit the table, "
             f"{k['mesh_collision'] + k['inside']} the part; of the rest {k['robust']} have "
             f"{'P_F' if metric == 'pf' else 'P_S'} > {tau} and {k['not_public']} of those close "
-            "on mask surface)")
+            "on mask surface)" + _waived(pose, document["parameters"]["clearance_margin"]))
     say(f"-> {output}")
+
+
+def _waived(pose: dict, margin: float) -> str:
+    """The note of a pose planned without the plan's clearance margin (it blocked every
+    candidate there), else nothing."""
+    if pose["clearance_margin"] == margin:
+        return ""
+    return (f"; the {margin * 1000:g} mm clearance margin blocked every candidate, so this "
+            "pose keeps none")

@@ -16,7 +16,7 @@ A campaign is a TOML file (``ppgp evaluate CAMPAIGN.toml``)::
     density = 1200.0                  # kg/m^3 of the true part body
     coacd_threshold = 0.02            # of the true part body (sim.body.DEFAULT_THRESHOLD)
     metric = "pf"                     # the robustness that thresholds and ranks: "pf" | "ps"
-    clearance_margin = 0.0            # metres the finger sweeps keep from the masked part
+    clearance_margin = 0.002          # metres the finger sweeps keep from the masked part
     # the calibration set: a P_F-stratified sample per method and part, simulated under noise
     noise = "plan"                    # "plan": the plan's noise model; "none": nominal grasps
     noise_scale = 0.25                # times the plan's sigmas (noise "plan" only)

@@ -50,13 +50,15 @@ KEPT = ("auc", "auc_within_part", "spearman")
 """The statistics of each score's report kept in metrics.json (with ``per_part``)."""
 
 
-def plan_checker(package: UploadPackage, gripper: ParallelJawGripper,
-                 parameters: dict) -> CollisionChecker:
-    """The collision checker a plan used: on ``package`` with ``gripper`` and the back-off,
-    jaw clearance and clearance margin of the plan's ``parameters`` (grasps.json)."""
+def plan_checker(package: UploadPackage, gripper: ParallelJawGripper, parameters: dict,
+                 pose: dict) -> CollisionChecker:
+    """The collision checker a plan used for one of its poses: on ``package`` with ``gripper``,
+    the back-off and jaw clearance of the plan's ``parameters`` (grasps.json) and the pose's
+    clearance margin (its ``clearance_margin``: the plan's, or 0 where the plan waived it)."""
+    margin = pose.get("clearance_margin", parameters["clearance_margin"])
     return CollisionChecker(package.vertices, package.faces, gripper,
                             backoff=parameters["backoff"], clearance=parameters["clearance"],
-                            margin=parameters["clearance_margin"])
+                            margin=margin)
 
 
 def grasp_scores(package: UploadPackage, gripper: ParallelJawGripper, plan: dict, grasps,
@@ -72,7 +74,6 @@ def grasp_scores(package: UploadPackage, gripper: ParallelJawGripper, plan: dict
     computed = parameters.get("metric", "pf") != "ps"
     if computed:
         scene = RayScene(package.vertices, package.faces)
-        checker = plan_checker(package, gripper, parameters)
     scores = {}
     for pose in grasps.poses:
         chosen = pose["grasps"]
@@ -88,6 +89,7 @@ def grasp_scores(package: UploadPackage, gripper: ParallelJawGripper, plan: dict
         epsilon = ferrari_canny(contacts, normals, robustness.mu, length)
         if computed:
             rng = np.random.default_rng([seed, SCORE_STREAM, pose["pose_id"], method_code(method)])
+            checker = plan_checker(package, gripper, parameters, pose)
             _, p_s = probability_success(scene, package.roles, checker, stack("center"),
                                          stack("axis"), stack("width"), pose["T_table_part"],
                                          robustness, rng)
