@@ -4,12 +4,13 @@ Run by hand on a finished ``ppgp evaluate CAMPAIGN --sensitivity -o RUN``:
 
     OMP_NUM_THREADS=1 python benchmarks/bench_noise_match.py RUN [--samples 100]
 
-The comparators of ``ppgp evaluate`` score the plan's P_F and P_S, both computed under the
-plan's noise model (5 mm, 0.1 rad, sigma_mu 0.1), against trials run at a fraction of it. This
-asks what a planner told the execution noise would predict: for every calibration grasp of
+``ppgp evaluate`` now scores P_F and P_S at the execution noise itself (comparators
+``p_f_exec``, ``p_s_exec``: :func:`sim.evaluation.comparators.execution_scores`); this rescoring
+is for a run made before that, or at another ``--samples``. It asks what a planner told the
+execution noise would predict: for every calibration grasp of
 every part and method (``RUN/work/<part>/tau0.<method>.grasps.json``, on the package
 ``<method>.ppgp`` the planner saw), P_F and P_S from the same ``--samples`` in-plane noise
-samples (:func:`planner.service.robustness.probability_success`) with the sigmas and friction
+samples (:func:`sim.evaluation.comparators.execution_scores`) with the sigmas and friction
 the trials ran with (each trial row's ``noise``), once per execution: the calibration trials
 (``<method>.calibration.trials.jsonl``) and each sensitivity point's
 (``sensitivity/<method>.<point>.trials.jsonl``). Per execution it prints the trial-level AUC,
@@ -24,58 +25,33 @@ import argparse
 import json
 from collections import defaultdict
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 
 from grippers import ParallelJawGripper
 from planner.package import read_package
-from planner.service.params import RobustnessParams
-from planner.service.rays import RayScene
-from planner.service.robustness import probability_success
 from sim.evaluation.calibration import calibration_report, paired_auc_difference
-from sim.evaluation.comparators import plan_checker
-
-NOISE_KEYS = {"sigma_gripper_translation": "gripper_translation_sigma",
-              "sigma_gripper_rotation": "gripper_rotation_sigma",
-              "sigma_object_translation": "object_translation_sigma",
-              "sigma_object_rotation": "object_rotation_sigma",
-              "sigma_mu": "mu_sigma", "mu": "mu"}
-"""RobustnessParams field: the trial row's ``noise`` key it is taken from."""
+from sim.evaluation.comparators import execution_scores
 
 
 def _rows(path: Path) -> list[dict]:
     return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
 
 
-def _scores(folder: Path, method: str, rows: list[dict], samples: int) -> dict:
-    """{(pose_id, grasp_id): (p_f, p_s)} at the noise of ``rows`` (one execution, one noise)."""
+def _scores(folder: Path, method: str, rows: list[dict], samples: int, seed: int) -> dict:
+    """{(pose_id, grasp_id): {"p_f_exec", "p_s_exec"}} at the noise of ``rows`` (one execution,
+    one noise): :func:`sim.evaluation.comparators.execution_scores`, as ``ppgp evaluate``."""
     plan = json.loads((folder / f"tau0.{method}.grasps.json").read_text())
-    package = read_package(folder / f"{method}.ppgp")
-    noise = rows[0]["noise"]
-    params = RobustnessParams(samples=samples,
-                              **{field: noise[key] for field, key in NOISE_KEYS.items()})
-    gripper = ParallelJawGripper.from_dict(plan["gripper"])
-    scene = RayScene(package.vertices, package.faces)
     wanted = defaultdict(set)
     for r in rows:
         wanted[r["pose_id"]].add(r["grasp_id"])
-    out = {}
-    for pose in plan["poses"]:
-        chosen = [g for g in pose["grasps"] if g["id"] in wanted[pose["pose_id"]]]
-        if not chosen:
-            continue
-
-        def stack(key):
-            return np.array([g[key] for g in chosen], dtype=np.float64)
-
-        rng = np.random.default_rng([pose["pose_id"], len(chosen)])
-        checker = plan_checker(package, gripper, plan["parameters"], pose)
-        p_f, p_s = probability_success(scene, package.roles, checker, stack("center"),
-                                       stack("axis"), stack("width"), pose["T_table_part"],
-                                       params, rng)
-        for k, g in enumerate(chosen):
-            out[(pose["pose_id"], g["id"])] = (float(p_f[k]), float(p_s[k]))
-    return out
+    chosen = [{**pose, "grasps": [g for g in pose["grasps"] if g["id"] in wanted[pose["pose_id"]]]}
+              for pose in plan["poses"]]
+    return execution_scores(read_package(folder / f"{method}.ppgp"),
+                            ParallelJawGripper.from_dict(plan["gripper"]), plan,
+                            SimpleNamespace(poses=chosen), rows[0]["noise"], seed, method,
+                            samples)
 
 
 def _auc(report: dict, key: str) -> str:
@@ -100,9 +76,10 @@ def main() -> None:
                 rows = [r for r in _rows(path) if r["outcome"] != "sim_error"]
                 if not rows:
                     continue
-                scores = _scores(folder, method, rows, args.samples)
+                scores = _scores(folder, method, rows, args.samples, args.seed)
                 for r in rows:
-                    p_f, p_s = scores[(r["pose_id"], r["grasp_id"])]
+                    score = scores[(r["pose_id"], r["grasp_id"])]
+                    p_f, p_s = score["p_f_exec"], score["p_s_exec"]
                     executions[name].append({"part": folder.name, "method": method,
                                              "grasp": f"{method}/{r['pose_id']}/{r['grasp_id']}",
                                              "plan_p_f": r["p_f"], "p_f": p_f, "p_s": p_s,

@@ -15,7 +15,13 @@ from planner.owner.upload import build_package
 from planner.service.plan import PlanParams, plan_grasps
 from planner.service.robustness import RobustnessParams, force_closure
 from sim.evaluation.calibration import calibration_report, paired_auc_difference, roc_auc
-from sim.evaluation.comparators import SCORES, comparator_metrics, grasp_scores
+from sim.evaluation.comparators import (
+    PROBABILITIES,
+    SCORES,
+    comparator_metrics,
+    execution_scores,
+    grasp_scores,
+)
 from sim.simulate import make_row, read_grasps, select_tasks
 
 GRIPPER = load_gripper("franka_hand")
@@ -29,7 +35,8 @@ QUIET = RobustnessParams(sigma_object_translation=0.0, sigma_object_rotation=0.0
 
 def _rows(seed: int = 0, grasps: int = 30, repeats: int = 4) -> list[dict]:
     """Trials of two parts and two methods: each grasp a true success probability q; P_S is
-    q (a perfect ranking), P_F a noisy copy, force closure 1, epsilon reversed."""
+    q (a perfect ranking), P_F a noisy copy, force closure 1, epsilon reversed; at the
+    execution noise P_S a less noisy copy and P_F a constant."""
     rng = np.random.default_rng(seed)
     rows = []
     for part in ("a", "b"):
@@ -37,11 +44,13 @@ def _rows(seed: int = 0, grasps: int = 30, repeats: int = 4) -> list[dict]:
             for g in range(grasps):
                 q = rng.uniform()
                 p_f = float(np.clip(q + rng.normal(0, 0.3), 0, 1))
+                p_s_exec = float(np.clip(q + rng.normal(0, 0.1), 0, 1))
                 for repeat in range(repeats):
                     rows.append({"part": part, "method": method, "pose_id": 0, "grasp_id": g,
                                  "repeat": repeat,
                                  "outcome": "success" if rng.uniform() < q else "dropped_in_lift",
-                                 "p_f": p_f, "p_s": q, "force_closure": 1.0, "epsilon": 1 - q})
+                                 "p_f": p_f, "p_s": q, "force_closure": 1.0, "epsilon": 1 - q,
+                                 "p_f_exec": 0.5, "p_s_exec": p_s_exec})
     return rows
 
 
@@ -60,13 +69,17 @@ def test_comparators_score_every_metric_on_the_same_trials():
         assert scores[name]["auc"]["value"] == pytest.approx(auc)
         assert scores[name]["auc"]["lo"] <= scores[name]["auc"]["value"] <= scores[name]["auc"]["hi"]
         assert {p["part"] for p in scores[name]["per_part"]} == {"a", "b"}
-        assert ("ceiling" in scores[name]["auc"]) == (name in ("p_f", "p_s"))
+        assert ("ceiling" in scores[name]["auc"]) == (name in PROBABILITIES)
     assert scores["force_closure"]["auc"]["value"] == 0.5  # a constant ranks nothing
+    assert scores["p_f_exec"]["auc"]["value"] == 0.5
     assert scores["epsilon"]["auc"]["value"] == pytest.approx(1 - scores["p_s"]["auc"]["value"])
     gain = pooled["ps_minus_pf"]
     assert gain["auc"]["value"] == pytest.approx(scores["p_s"]["auc"]["value"]
                                                  - scores["p_f"]["auc"]["value"])
     assert gain["auc"]["value"] > 0 and gain["auc"]["lo"] > 0  # P_S is the better ranking
+    executed = pooled["ps_minus_pf_exec"]
+    assert executed["auc"]["value"] == pytest.approx(scores["p_s_exec"]["auc"]["value"] - 0.5)
+    assert executed["auc"]["lo"] > 0
     assert set(metrics["methods"]) == {"unmasked", "hull"}
     assert metrics == comparator_metrics(rows, ["unmasked", "hull"], seed=0)  # same seed
 
@@ -145,6 +158,31 @@ def test_without_noise_the_computed_p_s_is_the_nominal_check(bracket):
     document = _plan(bracket, robustness=QUIET)
     scores = grasp_scores(bracket, GRIPPER, document, read_grasps(document), 0, "delete")
     assert scores and all(s["p_s"] == 1.0 for s in scores.values())
+
+
+def _noise(scale: float) -> dict:
+    """A trial row's ``noise`` at ``scale`` times the plan's sigmas (the default mu)."""
+    r = RobustnessParams()
+    return {"gripper_translation_sigma": scale * r.sigma_gripper_translation,
+            "gripper_rotation_sigma": scale * r.sigma_gripper_rotation,
+            "object_translation_sigma": scale * r.sigma_object_translation,
+            "object_rotation_sigma": scale * r.sigma_object_rotation,
+            "mu_sigma": scale * r.sigma_mu, "mu": r.mu}
+
+
+def test_execution_scores_follow_the_trials_noise(bracket):
+    """At zero execution noise P_F and P_S at the execution noise are the nominal checks (1
+    for every planned grasp); at the plan's noise they fall, P_S never above P_F; the same
+    seed gives the same numbers."""
+    document = _plan(bracket)
+    grasps = read_grasps(document)
+    quiet = execution_scores(bracket, GRIPPER, document, grasps, _noise(0.0), 0, "delete")
+    assert quiet and all(s == {"p_f_exec": 1.0, "p_s_exec": 1.0} for s in quiet.values())
+    noisy = execution_scores(bracket, GRIPPER, document, grasps, _noise(1.0), 0, "delete")
+    assert set(noisy) == set(quiet)
+    assert all(s["p_s_exec"] <= s["p_f_exec"] for s in noisy.values())
+    assert np.mean([s["p_s_exec"] for s in noisy.values()]) < 0.95
+    assert noisy == execution_scores(bracket, GRIPPER, document, grasps, _noise(1.0), 0, "delete")
 
 
 def test_a_ps_plan_gives_its_own_p_s_and_its_trials_rank_and_record_it(bracket, bracket_part):

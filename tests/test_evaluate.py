@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from sim.evaluation.calibration import bin_index
+from sim.evaluation.comparators import PROBABILITIES
 from sim.evaluation.evaluate import TAUS, UNMASKED
 from tests.conftest import REPO
 from tests.helpers import assert_user_error, run_cli
@@ -144,7 +145,8 @@ def test_the_calibration_set_covers_every_p_f_bin_under_noise(campaign):
     for key in ("auc", "auc_within_part", "spearman"):
         assert comparators["scores"]["p_f"][key] == pooled[key]
     for name, score in comparators["scores"].items():
-        assert ("ceiling" in score["auc"]) == (name in ("p_f", "p_s"))
+        assert ("ceiling" in score["auc"]) == (name in PROBABILITIES)
+    assert all(float(r["p_s_exec"]) <= float(r["p_f_exec"]) for r in rates)
     assert all(0 <= float(r["p_s"]) <= 1 and float(r["force_closure"]) in (0.0, 1.0)
                and float(r["epsilon"]) >= 0 for r in rates)
     assert "## Comparators" in text and (campaign["report"] / "comparators.csv").is_file()

@@ -106,14 +106,14 @@ def calibration_metrics(rows, methods, seed: int, bins: int) -> dict:
 
 
 RATE_FIELDS = ("grasp", "method", "part", "pose", "p_f", "p_s", "force_closure", "epsilon",
-               "trials", "successes", "rate", "lo", "hi")
+               "p_f_exec", "p_s_exec", "trials", "successes", "rate", "lo", "hi")
 
 
 def grasp_rate_rows(rows) -> list[list]:
     """Per grasp of the calibration trials, grouped by part and method in the order they
     first occur, then in (pose, grasp) order: the values of :data:`RATE_FIELDS`
     (:func:`sim.simulate.grasp_rates`: the rate and its Wilson 95 % interval; the comparator
-    scores of :func:`sim.evaluation.comparators.grasp_scores` from the grasp's rows)."""
+    scores of :mod:`sim.evaluation.comparators` from the grasp's rows)."""
     groups: dict[tuple[str, str], list] = {}
     for r in rows:
         groups.setdefault((r["part"], r["method"]), []).append(r)
@@ -125,6 +125,7 @@ def grasp_rate_rows(rows) -> list[list]:
         for g in grasp_rates(group):
             scores = first[(g["pose_id"], g["grasp_id"])]
             out.append([g["grasp_id"], method, part, g["pose_id"], g["p_f"], scores["p_s"],
-                        scores["force_closure"], scores["epsilon"], g["trials"],
+                        scores["force_closure"], scores["epsilon"], scores["p_f_exec"],
+                        scores["p_s_exec"], g["trials"],
                         g["successes"], g["rate"], g["low"], g["high"]])
     return out

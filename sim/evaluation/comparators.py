@@ -2,7 +2,7 @@
 
 Per calibration grasp (the stratified set of :mod:`sim.evaluation.calibration_set`), from the
 method's tau = 0 plan and its upload package (what the planner saw, never the true part),
-:func:`grasp_scores` gives the four scores of :data:`SCORES`:
+:func:`grasp_scores` gives the first four scores of :data:`SCORES`:
 
 - ``force_closure``: 1.0 when the planned contacts and normals (grasps.json ``contacts``,
   ``normals``) are in two-contact soft-finger force closure at the plan's mean friction
@@ -15,13 +15,19 @@ method's tau = 0 plan and its upload package (what the planner saw, never the tr
   chosen grasps on the same package under the plan's noise model, samples, gripper and
   clearance margin (:func:`planner.service.robustness.probability_success`, with a generator
   seeded by (run seed, :data:`SCORE_STREAM`, pose, method): the same inputs give the same
-  numbers).
+  numbers);
+
+and :func:`execution_scores` the two of :data:`EXECUTION_SCORES`, what a planner told the
+execution noise would predict: ``p_f_exec`` and ``p_s_exec``, P_F and P_S from the same
+:data:`EXECUTION_SAMPLES` in-plane noise samples with the sigmas and friction the trials ran
+with (the trial rows' ``noise``), on the same package, gripper and clearance margin, seeded by
+(run seed, :data:`EXECUTION_STREAM`, pose, method).
 
 :func:`comparator_metrics` scores each against the trials (metrics.json
 ``calibration.comparators``): per score the AUC pooled, within part and per part, with the
 cluster-bootstrap intervals of :func:`sim.evaluation.calibration.calibration_report` (the
-ceiling only for the probabilities P_F and P_S, Spearman for all), and the paired AUC gain of
-P_S over P_F. Every score of a group is reported from a generator in the same state (the one
+ceiling only for the probabilities, Spearman for all), and the paired AUC gains of P_S over
+P_F (:data:`GAINS`: at the plan's noise and at the execution's). Every score of a group is reported from a generator in the same state (the one
 the P_F report of :func:`sim.evaluation.calibration_set.calibration_metrics` uses), so all of
 them, and the paired gain, are computed on the same resamples.
 """
@@ -40,12 +46,27 @@ from planner.service.robustness import force_closure, probability_success
 from sim.evaluation.calibration import calibration_report, paired_auc_difference
 from sim.evaluation.calibration_set import REPORT_STREAM, method_code
 
-SCORES = ("force_closure", "epsilon", "p_f", "p_s")
+EXECUTION_SCORES = ("p_f_exec", "p_s_exec")
+"""P_F and P_S at the execution noise (:func:`execution_scores`)."""
+SCORES = ("force_closure", "epsilon", "p_f", "p_s", *EXECUTION_SCORES)
 """The scores compared, in report order."""
-PROBABILITIES = ("p_f", "p_s")
+PROBABILITIES = ("p_f", "p_s", *EXECUTION_SCORES)
 """The scores that are probabilities of success: only they get Brier scores and ceilings."""
+GAINS = {"ps_minus_pf": ("p_f", "p_s"), "ps_minus_pf_exec": EXECUTION_SCORES}
+"""The paired AUC gains reported: name -> (the score subtracted, the score)."""
 SCORE_STREAM = 13
 """Mixed into the seed of the P_S computed for a calibration set of a P_F plan."""
+EXECUTION_STREAM = 14
+"""Mixed into the seed of the execution-noise scores."""
+EXECUTION_SAMPLES = 100
+"""Noise samples per grasp of the execution-noise scores (the plan's 25 rank a calibration
+set's few grasps coarsely; 100 cost about 20 ms per grasp)."""
+NOISE_KEYS = {"sigma_gripper_translation": "gripper_translation_sigma",
+              "sigma_gripper_rotation": "gripper_rotation_sigma",
+              "sigma_object_translation": "object_translation_sigma",
+              "sigma_object_rotation": "object_rotation_sigma",
+              "sigma_mu": "mu_sigma", "mu": "mu"}
+"""RobustnessParams field: the trial row's ``noise`` key it is taken from."""
 KEPT = ("auc", "auc_within_part", "spearman")
 """The statistics of each score's report kept in metrics.json (with ``per_part``)."""
 
@@ -102,6 +123,37 @@ def grasp_scores(package: UploadPackage, gripper: ParallelJawGripper, plan: dict
     return scores
 
 
+def execution_scores(package: UploadPackage, gripper: ParallelJawGripper, plan: dict, grasps,
+                     noise: dict, seed: int, method: str,
+                     samples: int = EXECUTION_SAMPLES) -> dict[tuple[int, int], dict]:
+    """``{(pose_id, grasp_id): {"p_f_exec", "p_s_exec"}}`` of every grasp of ``grasps`` (as
+    :func:`grasp_scores`) under the execution noise ``noise`` (a trial row's ``noise``, its
+    sigmas in m and rad, :data:`NOISE_KEYS`): P_F and P_S from the same ``samples`` in-plane
+    samples (module docstring). Floats."""
+    robustness = RobustnessParams(samples=samples,
+                                  **{field: noise[key] for field, key in NOISE_KEYS.items()})
+    scene = RayScene(package.vertices, package.faces)
+    scores = {}
+    for pose in grasps.poses:
+        chosen = pose["grasps"]
+        if not chosen:
+            continue
+
+        def stack(key):
+            return np.array([g[key] for g in chosen], dtype=np.float64)
+
+        rng = np.random.default_rng([seed, EXECUTION_STREAM, pose["pose_id"],
+                                     method_code(method)])
+        checker = plan_checker(package, gripper, plan["parameters"], pose)
+        p_f, p_s = probability_success(scene, package.roles, checker, stack("center"),
+                                       stack("axis"), stack("width"), pose["T_table_part"],
+                                       robustness, rng)
+        for k, g in enumerate(chosen):
+            scores[(pose["pose_id"], g["id"])] = {"p_f_exec": float(p_f[k]),
+                                                  "p_s_exec": float(p_s[k])}
+    return scores
+
+
 def _score_report(report: dict) -> dict:
     return {**{key: report[key] for key in KEPT},
             "per_part": [{"part": p["part"], "auc": p["auc"]} for p in report["per_part"]]}
@@ -122,18 +174,20 @@ def _group(rows, seed: int, stream: int) -> dict:
                                                      probability=name in PROBABILITIES))
               for name in SCORES}
     return {"trials": len(counted), "successes": int(outcome.sum()), "scores": scores,
-            "ps_minus_pf": paired_auc_difference(values["p_f"], values["p_s"], outcome, part,
-                                                 grasp, rng())}
+            **{gain: paired_auc_difference(values[base], values[score], outcome, part, grasp,
+                                           rng())
+               for gain, (base, score) in GAINS.items()}}
 
 
 def comparator_metrics(rows, methods, seed: int) -> dict:
     """metrics.json ``calibration.comparators``: ``{"scores": SCORES, "pooled": group,
     "methods": {method: group}}`` over the calibration trials ``rows`` (each with the keys of
-    :func:`sim.evaluation.calibration_set.calibration_metrics` and the four :data:`SCORES`;
+    :func:`sim.evaluation.calibration_set.calibration_metrics` and the six :data:`SCORES`;
     ``sim_error`` trials left out). A group is ``{"trials", "successes", "scores": {name:
     {"auc", "auc_within_part", "spearman": {"value", "lo", "hi"[, "ceiling"]}, "per_part":
-    [{"part", "auc"}]}}, "ps_minus_pf": paired_auc_difference(p_f, p_s)}``; the ceiling (a
-    perfect predictor's value on the same set) only for ``p_f`` and ``p_s``."""
+    [{"part", "auc"}]}}, "ps_minus_pf": paired_auc_difference(p_f, p_s), "ps_minus_pf_exec":
+    the same of p_f_exec and p_s_exec}``; the ceiling (a perfect predictor's value on the same
+    set) only for the probabilities."""
     return {"scores": list(SCORES), "pooled": _group(rows, seed, 0),
             "methods": {m: _group([r for r in rows if r["method"] == m], seed, k + 1)
                         for k, m in enumerate(methods)}}

@@ -83,7 +83,7 @@ from planner.service.plan import PlanParams, plan_grasps
 from sim.evaluation.calibration_set import RATE_FIELDS, calibration_metrics, grasp_rate_rows, select
 from sim.evaluation.calibration_figure import reliability_report_png
 from sim.evaluation.campaign import Campaign, PartEntry, Settings
-from sim.evaluation.comparators import comparator_metrics, grasp_scores
+from sim.evaluation.comparators import comparator_metrics, execution_scores, grasp_scores
 from sim.evaluation.executable import (
     GraspArrays,
     at_tau,
@@ -234,6 +234,8 @@ class _PartEvaluation:
         """The calibration set (a GraspsFile) of each method drawn so far."""
         self._scores: dict[str, dict] = {}
         """The comparator scores of each method's calibration grasps, by (pose_id, grasp_id)."""
+        self._tau0_plans: dict[str, dict] = {}
+        """The tau = 0 plan each method's calibration set was drawn from."""
         self.executable = self._executable_set()
 
     def say(self, message: str) -> None:
@@ -373,8 +375,9 @@ class _PartEvaluation:
 
     def calibration_set(self, method: str) -> list[dict]:
         """The calibration set's trial rows of ``method`` (module docstring, step 5), each with
-        ``method`` and the comparator scores ``force_closure``, ``epsilon`` and ``p_s``
-        (:func:`sim.evaluation.comparators.grasp_scores`), in pose, grasp, repeat order;
+        ``method`` and the comparator scores ``force_closure``, ``epsilon``, ``p_s``
+        (:func:`sim.evaluation.comparators.grasp_scores`), ``p_f_exec`` and ``p_s_exec``
+        (:func:`~sim.evaluation.comparators.execution_scores`), in pose, grasp, repeat order;
         simulated into ``<method>.calibration.trials.jsonl`` (resumed)."""
         s = self.settings
         labels = None if method == UNMASKED else self.labels[0]
@@ -385,6 +388,7 @@ class _PartEvaluation:
         self._chosen[method] = select(read_grasps(path), self.calibration_poses(doc),
                                       s.calibration_per_bin, s.calibration_bins,
                                       self.options.seed, method)
+        self._tau0_plans[method] = doc
         self._scores[method] = grasp_scores(self.package(method, labels), self.gripper, doc,
                                             self._chosen[method], self.options.seed, method)
         start = time.perf_counter()
@@ -403,8 +407,21 @@ class _PartEvaluation:
         rows = [r for r in run.rows if (r["pose_id"], r["grasp_id"]) in wanted]
         rows.sort(key=lambda r: (r["pose_id"], r["grasp_id"], r["repeat"]))
         scores = self._scores[method]
+        executed = self._execution_scores(method, rows)
         return [{**r, "part": self.entry.name, "method": method,
-                 **scores[(r["pose_id"], r["grasp_id"])]} for r in rows]
+                 **scores[(r["pose_id"], r["grasp_id"])],
+                 **executed[(r["pose_id"], r["grasp_id"])]} for r in rows]
+
+    def _execution_scores(self, method: str, rows: list[dict]) -> dict:
+        """P_F and P_S of the calibration set of ``method`` at the noise its trials ``rows``
+        ran with (:func:`sim.evaluation.comparators.execution_scores`; one noise per
+        execution), or nothing when there are no rows."""
+        if not rows:
+            return {}
+        labels = None if method == UNMASKED else self.labels[0]
+        return execution_scores(self.package(method, labels), self.gripper,
+                                self._tau0_plans[method], self._chosen[method],
+                                rows[0]["noise"], self.options.seed, method)
 
     def study(self, kind: str, method: str, name: str, changes: dict) -> list[dict]:
         """The calibration set of ``method`` rerun under ``changes`` (a sensitivity point or

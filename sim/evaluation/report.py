@@ -10,7 +10,8 @@
   trials), with their Wilson intervals (``calibration_grasps.csv``, the set's per-grasp rates,
   is written by the evaluation, and linked when present)
 - ``comparators.csv``: per execution (the campaign's, then each sensitivity point's), method
-  group and score (nominal force closure, epsilon, P_F, P_S, and the paired gain P_S - P_F),
+  group and score (nominal force closure, epsilon, P_F, P_S, P_F and P_S at the execution
+  noise, and the paired gains P_S - P_F at each noise),
   the AUCs with intervals and ceilings, and per part, when metrics.json has
   ``calibration.comparators``
 - ``sensitivity.csv``, ``convergence.csv``: per grid point and per convergence variant,
@@ -371,8 +372,12 @@ def _calibration_section(metrics: dict) -> list[_Block]:
 
 
 SCORE_NAMES = {"force_closure": "nominal force closure", "epsilon": "Ferrari-Canny epsilon",
-               "p_f": "P_F", "p_s": "P_S"}
+               "p_f": "P_F", "p_s": "P_S", "p_f_exec": "P_F at the execution noise",
+               "p_s_exec": "P_S at the execution noise"}
 """How the report names the comparator scores (metrics.json ``calibration.comparators``)."""
+GAIN_NAMES = {"ps_minus_pf": ("p_s - p_f", "P_S - P_F"),
+              "ps_minus_pf_exec": ("p_s_exec - p_f_exec", "P_S - P_F at the execution noise")}
+"""The paired gains of metrics.json ``calibration.comparators``: (CSV name, report name)."""
 
 
 def _comparators_csv(comparators: dict, points: list[tuple[str, dict]]) -> str:
@@ -399,8 +404,8 @@ def _comparators_csv(comparators: dict, points: list[tuple[str, dict]]) -> str:
         for name, g in [("all", c["pooled"]), *c["methods"].items()]:
             rows += [row(execution, name, score, g["trials"], r, r["per_part"])
                      for score, r in g["scores"].items()]
-            rows.append(row(execution, name, "p_s - p_f", g["trials"], g["ps_minus_pf"],
-                            g["ps_minus_pf"]["per_part"]))
+            rows += [row(execution, name, csv_name, g["trials"], g[gain], g[gain]["per_part"])
+                     for gain, (csv_name, _) in GAIN_NAMES.items() if gain in g]
     return _csv_text(header, rows)
 
 
@@ -418,23 +423,27 @@ def _comparators_section(comparators: dict, sensitivity: dict | None) -> list[_B
         [[name if k == 0 else "", SCORE_NAMES[score], _with_ceiling(r["auc"]),
           _with_ceiling(r["auc_within_part"]), _with_ceiling(r["spearman"])]
          for name, g in groups for k, (score, r) in enumerate(g["scores"].items())])
-    gains = _Table(["methods", "P_S - P_F, AUC", "P_S - P_F, AUC within part"],
-                   [[name, _with_ceiling(g["ps_minus_pf"]["auc"]),
-                     _with_ceiling(g["ps_minus_pf"]["auc_within_part"])] for name, g in groups])
+    gains = _Table(["methods", "gain", "AUC", "AUC within part"],
+                   [[name if k == 0 else "", title, _with_ceiling(g[gain]["auc"]),
+                     _with_ceiling(g[gain]["auc_within_part"])] for name, g in groups
+                    for k, (gain, title) in enumerate(_gains(g))])
     parts = [p["part"] for p in pooled["scores"]["p_f"]["per_part"]]
     per_part = _Table(["score", *parts],
                       [[SCORE_NAMES[score], *(_with_ceiling(p["auc"]) for p in r["per_part"])]
                        for score, r in pooled["scores"].items()]
-                      + [["P_S - P_F", *(_with_ceiling(p["auc"])
-                                         for p in pooled["ps_minus_pf"]["per_part"])]])
+                      + [[title, *(_with_ceiling(p["auc"]) for p in pooled[gain]["per_part"])]
+                         for gain, title in _gains(pooled)])
     blocks = ["Each score of the calibration set's grasps against the same trials: nominal force "
               "closure (1 or 0 at the planned contacts, the plan's mu), the Ferrari-Canny "
               "epsilon (soft fingers, friction cones of 8 edges, torque over the package's "
               "largest radius from the centre of mass), the plan's P_F and P_S (the plan's own, "
-              "or computed on the package under the plan's noise for a P_F plan). Intervals "
+              "or computed on the package under the plan's noise for a P_F plan), and P_F and "
+              "P_S at the execution noise (the sigmas and friction the trials ran with, 100 "
+              "in-plane samples on the package: what a planner told the robot's noise would "
+              "predict). Intervals "
               "95 % from the same cluster-bootstrap resamples for every score; a ceiling (P_F "
               "and P_S only) is what a perfect predictor would reach on the same set.", table,
-              "The paired gain of P_S over P_F (the AUC difference on each of the same "
+              "The paired gains of P_S over P_F (the AUC difference on each of the same "
               "resamples):", gains,
               "AUC within each part (all methods):", per_part]
     settings = sensitivity["baseline"]["settings"] if sensitivity else {}
@@ -447,9 +456,16 @@ def _comparators_section(comparators: dict, sensitivity: dict | None) -> list[_B
                           [[SCORE_NAMES[score], _with_ceiling(r["auc"]),
                             _with_ceiling(r["auc_within_part"]), _with_ceiling(r["spearman"])]
                            for score, r in c["scores"].items()]
-                          + [["P_S - P_F", _with_ceiling(c["ps_minus_pf"]["auc"]),
-                              _with_ceiling(c["ps_minus_pf"]["auc_within_part"]), ""]])]
+                          + [[title, _with_ceiling(c[gain]["auc"]),
+                              _with_ceiling(c[gain]["auc_within_part"]), ""]
+                             for gain, title in _gains(c)])]
     return blocks
+
+
+def _gains(group: dict) -> list[tuple[str, str]]:
+    """(key, report name) of the paired gains a comparator group has (metrics.json of before
+    had only ``ps_minus_pf``)."""
+    return [(gain, names[1]) for gain, names in GAIN_NAMES.items() if gain in group]
 
 
 def _sensitivity_section(sensitivity: dict) -> list[_Block]:
