@@ -96,24 +96,14 @@ def grasp_scores(package: UploadPackage, gripper: ParallelJawGripper, plan: dict
     if computed:
         scene = RayScene(package.vertices, package.faces)
     scores = {}
-    for pose in grasps.poses:
-        chosen = pose["grasps"]
-        if not chosen:
-            continue
-
-        def stack(key):
-            return np.array([g[key] for g in chosen], dtype=np.float64)
-
+    for pose, chosen, stack in _chosen_poses(grasps):
         contacts, normals = stack("contacts"), stack("normals")
         closure = force_closure(contacts[:, 0], contacts[:, 1], normals[:, 0], normals[:, 1],
                                 robustness.mu)
         epsilon = ferrari_canny(contacts, normals, robustness.mu, length)
         if computed:
             rng = np.random.default_rng([seed, SCORE_STREAM, pose["pose_id"], method_code(method)])
-            checker = plan_checker(package, gripper, parameters, pose)
-            _, p_s = probability_success(scene, package.roles, checker, stack("center"),
-                                         stack("axis"), stack("width"), pose["T_table_part"],
-                                         robustness, rng)
+            _, p_s = _sampled(scene, package, gripper, parameters, pose, stack, robustness, rng)
         else:
             p_s = stack("p_s")
         for k, g in enumerate(chosen):
@@ -121,6 +111,26 @@ def grasp_scores(package: UploadPackage, gripper: ParallelJawGripper, plan: dict
                                                   "epsilon": float(epsilon[k]),
                                                   "p_s": float(p_s[k])}
     return scores
+
+
+def _chosen_poses(grasps):
+    """(pose, its grasps, ``stack``) for each pose of ``grasps`` with grasps, ``stack(key)``
+    the grasps' values of ``key`` as a float array (k, ...)."""
+    for pose in grasps.poses:
+        chosen = pose["grasps"]
+        if chosen:
+            yield pose, chosen, (lambda key, chosen=chosen:
+                                 np.array([g[key] for g in chosen], dtype=np.float64))
+
+
+def _sampled(scene: RayScene, package: UploadPackage, gripper: ParallelJawGripper,
+             parameters: dict, pose: dict, stack, robustness: RobustnessParams,
+             rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """(p_f, p_s), each (k,), of a pose's grasps (``stack`` of :func:`_chosen_poses`) from the
+    same ``robustness`` samples, with the collision checker the plan used for the pose."""
+    checker = plan_checker(package, gripper, parameters, pose)
+    return probability_success(scene, package.roles, checker, stack("center"), stack("axis"),
+                               stack("width"), pose["T_table_part"], robustness, rng)
 
 
 def execution_scores(package: UploadPackage, gripper: ParallelJawGripper, plan: dict, grasps,
@@ -134,20 +144,11 @@ def execution_scores(package: UploadPackage, gripper: ParallelJawGripper, plan: 
                                   **{field: noise[key] for field, key in NOISE_KEYS.items()})
     scene = RayScene(package.vertices, package.faces)
     scores = {}
-    for pose in grasps.poses:
-        chosen = pose["grasps"]
-        if not chosen:
-            continue
-
-        def stack(key):
-            return np.array([g[key] for g in chosen], dtype=np.float64)
-
+    for pose, chosen, stack in _chosen_poses(grasps):
         rng = np.random.default_rng([seed, EXECUTION_STREAM, pose["pose_id"],
                                      method_code(method)])
-        checker = plan_checker(package, gripper, plan["parameters"], pose)
-        p_f, p_s = probability_success(scene, package.roles, checker, stack("center"),
-                                       stack("axis"), stack("width"), pose["T_table_part"],
-                                       robustness, rng)
+        p_f, p_s = _sampled(scene, package, gripper, plan["parameters"], pose, stack, robustness,
+                            rng)
         for k, g in enumerate(chosen):
             scores[(pose["pose_id"], g["id"])] = {"p_f_exec": float(p_f[k]),
                                                   "p_s_exec": float(p_s[k])}
