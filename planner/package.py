@@ -11,10 +11,16 @@ not depend on a zlib version and no member can be a zip bomb), with fixed timest
     ``format`` (``"ppgp.package/1"``), ``part_sha256`` (see below), ``units`` and
     ``scale_to_m`` of the owner's part file (metres per file unit), ``T_file_part`` (4x4, metres,
     part frame to file frame), ``method`` (``delete`` | ``bbox`` | ``hull``), ``poses``:
-    ``[{id, probability, T_table_part}]`` (stable poses of the TRUE part, computed before
-    masking, most probable first; ``id`` is the pose's rank among all sinks, ``probability``
-    over all sinks, ``T_table_part`` 4x4 from the part frame to the table frame, table z = 0
-    with normal +z), and ``arrays``: ``{member name: sha256 hex of its bytes}``.
+    ``[{id, probability, T_table_part, stands}]`` (stable poses of the TRUE part, computed
+    before masking, in id order; ``id`` is the pose's rank among all sinks by quasi-static
+    probability, ``probability`` the pose model's, over all sinks, ``T_table_part`` 4x4 from
+    the part frame to the table frame, table z = 0 with normal +z, ``stands`` true/false when
+    the owner placed the pose in physics and it stood/fell over, null when not checked),
+    ``pose_model`` (the model of the probabilities and its parameters: ``{"name":
+    "quasi-static", "stand_check"}`` or ``{"name": "drops", n, seed, height, settings,
+    stand_check}``, ``stand_check`` null or ``{hold_time, max_tilt_deg}``; physics settings
+    only, no geometry), and ``arrays``: ``{member name: sha256 hex of its bytes}``. A manifest
+    without ``pose_model`` and ``stands`` (older packages) reads as quasi-static, unchecked.
 ``vertices.npy``
     (V, 3) ``<f8``: masked mesh vertices, part frame, metres.
 ``faces.npy``
@@ -86,8 +92,13 @@ MEMBER_LIMITS = {  # member -> most bytes it may declare
     "roles.npy": MAX_NPY_HEADER_BYTES + MAX_FACES,
 }
 MANIFEST_KEYS = ("format", "part_sha256", "units", "scale_to_m", "T_file_part", "method",
-                 "poses", "arrays")
-POSE_KEYS = ("id", "probability", "T_table_part")
+                 "poses", "pose_model", "arrays")
+POSE_KEYS = ("id", "probability", "T_table_part", "stands")
+OPTIONAL_KEYS = ("pose_model", "stands")
+"""Keys older packages lack (read as quasi-static, unchecked)."""
+POSE_MODELS = ("quasi-static", "drops")
+QUASI_STATIC = {"name": "quasi-static", "stand_check": None}
+"""The pose model of a package that names none."""
 _ZIP_TIME = (1980, 1, 1, 0, 0, 0)
 _SHA256 = re.compile(r"[0-9a-f]{64}")
 
@@ -162,11 +173,13 @@ class PackagePose:
     id : int >= 0, the pose's rank among all sinks of the true part
     probability : float in (0, 1], over all sinks
     T_table_part : (4, 4) float, rigid, part frame to table frame (metres), read-only
+    stands : bool, whether the pose stood when the owner placed it in physics; None: not checked
     """
 
     id: int
     probability: float
     T_table_part: np.ndarray
+    stands: bool | None = None
 
     def __post_init__(self) -> None:
         if isinstance(self.id, bool) or not isinstance(self.id, (int, np.integer)) or self.id < 0:
@@ -179,6 +192,9 @@ class PackagePose:
         T = _readonly(self.T_table_part, np.float64)
         _check_rigid(T, f"pose {self.id}: T_table_part")
         object.__setattr__(self, "T_table_part", T)
+        if self.stands is not None and not isinstance(self.stands, bool):
+            raise PpgpError(f"pose {self.id}: stands must be true, false or null, got "
+                            f"{self.stands!r}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -189,14 +205,17 @@ class UploadPackage:
         every coordinate within MAX_COORDINATE_M, every vertex used by a face
     faces : (F, 3) int64, vertex indices in [0, V), three distinct per face; 1 <= F <= MAX_FACES
     roles : (F,) uint8, ROLE_PUBLIC or ROLE_MASK; at least one public face
-    poses : tuple of PackagePose, at least one; ids strictly increasing, probabilities not
-        increasing along them (by more than RANK_TOLERANCE) and summing to at most
-        1 + PROBABILITY_TOLERANCE
+    poses : tuple of PackagePose, at least one; ids strictly increasing, probabilities summing
+        to at most 1 + PROBABILITY_TOLERANCE and, for the quasi-static model (whose ranks the
+        ids are), not increasing along the ids (by more than RANK_TOLERANCE)
     T_file_part : (4, 4) float64, rigid, part frame to the file's frame, metres
     scale_to_m : float, metres per file unit, SCALE_TO_M[units]
     units : str, a key of SCALE_TO_M
     method : str, one of METHODS
     part_sha256 : str, 64 lowercase hex digits, the true part's geometry hash
+    pose_model : dict, the model of the pose probabilities: ``name`` (one of POSE_MODELS),
+        ``stand_check`` (None or a dict) and the model's parameters, JSON numbers, strings,
+        booleans, null or objects of them (module docstring)
 
     Arrays are stored as read-only copies.
     """
@@ -210,6 +229,7 @@ class UploadPackage:
     units: str
     method: str
     part_sha256: str
+    pose_model: dict = None
 
     def __post_init__(self) -> None:
         vertices = _numeric(self.vertices, "f", "vertices")
@@ -222,8 +242,30 @@ class UploadPackage:
                             ("T_file_part", _readonly(self.T_file_part, np.float64)),
                             ("poses", tuple(self.poses))):
             object.__setattr__(self, name, value)
+        if self.pose_model is None:
+            object.__setattr__(self, "pose_model", dict(QUASI_STATIC))
+        self._check_pose_model()
         self._check_poses()
         self._check_metadata()
+
+    def _check_pose_model(self) -> None:
+        model = self.pose_model
+        if not isinstance(model, dict) or model.get("name") not in POSE_MODELS:
+            raise PpgpError(f"pose_model must be an object whose name is one of "
+                            f"{', '.join(POSE_MODELS)}, got {model!r}")
+        if "stand_check" not in model:
+            raise PpgpError("pose_model lacks stand_check (null when the poses were not "
+                            "placed in physics)")
+
+        def plain(value, depth: int) -> bool:
+            if isinstance(value, dict):
+                return depth < 3 and all(isinstance(k, str) and plain(v, depth + 1)
+                                         for k, v in value.items())
+            return value is None or isinstance(value, (bool, int, float, str))
+
+        if not plain(model, 0):
+            raise PpgpError("pose_model must hold numbers, strings, booleans, null and objects "
+                            "of them only")
 
     def _check_poses(self) -> None:
         poses = self.poses
@@ -235,7 +277,8 @@ class UploadPackage:
         probability = np.array([p.probability for p in poses])
         if np.any(np.diff(ids) <= 0):
             raise PpgpError(f"pose ids must be strictly increasing, got {ids.tolist()}")
-        if np.any(np.diff(probability) > RANK_TOLERANCE):
+        if self.pose_model["name"] == "quasi-static" and \
+                np.any(np.diff(probability) > RANK_TOLERANCE):
             raise PpgpError("pose probabilities must not increase with the pose id (ids are "
                             "ranks, most probable first)")
         if probability.sum() > 1.0 + PROBABILITY_TOLERANCE:
@@ -279,8 +322,9 @@ def package_bytes(package: UploadPackage) -> bytes:
         "scale_to_m": package.scale_to_m,
         "T_file_part": package.T_file_part,
         "method": package.method,
-        "poses": [{"id": p.id, "probability": p.probability, "T_table_part": p.T_table_part}
-                  for p in package.poses],
+        "poses": [{"id": p.id, "probability": p.probability, "T_table_part": p.T_table_part,
+                   "stands": p.stands} for p in package.poses],
+        "pose_model": package.pose_model,
         "arrays": {name: hashlib.sha256(data).hexdigest() for name, data in arrays.items()},
     }).encode("utf-8")
     if len(manifest) > MAX_MANIFEST_BYTES:
@@ -348,11 +392,13 @@ def _key_problems(found, expected, what: str) -> list[str]:
     return [f"{kind} {what} {', '.join(names)}" for kind, names in groups if names]
 
 
-def _object(value, keys: tuple[str, ...], what: str) -> dict:
-    """``value`` if it is a JSON object with exactly ``keys``; PpgpError otherwise."""
+def _object(value, keys: tuple[str, ...], what: str, optional: tuple[str, ...] = ()) -> dict:
+    """``value`` if it is a JSON object with exactly ``keys`` (those in ``optional`` may be
+    absent); PpgpError otherwise."""
     if not isinstance(value, dict):
         raise PpgpError(f"{what} must be a JSON object")
-    problems = _key_problems(value, keys, "keys")
+    expected = tuple(k for k in keys if k in value or k not in optional)
+    problems = _key_problems(value, expected, "keys")
     if problems:
         raise PpgpError(f"{what}: {'; '.join(problems)}")
     return value
@@ -450,7 +496,7 @@ def _parse(data: bytes) -> UploadPackage:
         raise PpgpError(f"{MANIFEST} must be a JSON object")
     if manifest.get("format") != FORMAT:
         raise PpgpError(f"format is {manifest.get('format')!r}, but this ppgp reads {FORMAT!r}")
-    _object(manifest, MANIFEST_KEYS, MANIFEST)
+    _object(manifest, MANIFEST_KEYS, MANIFEST, OPTIONAL_KEYS)
     hashes = _object(manifest["arrays"], tuple(ARRAY_DTYPES), f"{MANIFEST} arrays")
     arrays = {}
     for name in ARRAY_DTYPES:
@@ -462,13 +508,14 @@ def _parse(data: bytes) -> UploadPackage:
         raise PpgpError("poses must be a JSON list")
     poses = []
     for k, record in enumerate(manifest["poses"]):
-        record = _object(record, POSE_KEYS, f"poses[{k}]")
+        record = _object(record, POSE_KEYS, f"poses[{k}]", OPTIONAL_KEYS)
         if isinstance(record["id"], bool) or not isinstance(record["id"], int):
             raise PpgpError(f"poses[{k}].id must be an integer, got {record['id']!r}")
         poses.append(PackagePose(
             id=record["id"],
             probability=_number(record["probability"], f"poses[{k}].probability"),
             T_table_part=_matrix(record["T_table_part"], f"poses[{k}].T_table_part"),
+            stands=record.get("stands"),
         ))
     return UploadPackage(
         vertices=arrays["vertices.npy"],
@@ -480,6 +527,7 @@ def _parse(data: bytes) -> UploadPackage:
         units=_string(manifest["units"], "units"),
         method=_string(manifest["method"], "method"),
         part_sha256=_string(manifest["part_sha256"], "part_sha256"),
+        pose_model=manifest.get("pose_model", QUASI_STATIC),
     )
 
 

@@ -35,6 +35,17 @@ One drop (:func:`drop_once`, a pure function of (body, settings, height, orienta
   degree at 0.05-0.09 rad/s for ever (seen on gello_franka_l6 placed in its pose 6). A drop
   neither calm nor rocking after ``max_time`` simulated seconds is *unsettled*.
 
+Standing (:func:`stand_test`)
+----------------------------
+A pose's check places the part at rest in the pose's orientation (``T_table_part``'s rotation)
+with its lowest collision vertex on the plane, in the scene of a drop (same engine settings,
+plane and friction), steps it for ``hold_time`` (:data:`STAND_TIME`, 1 s) and measures the
+angle between the table normal in the part frame at the end and at the start (the pose's
+support normal). The pose stands when that angle is at most :data:`STAND_TILT_DEG` (5 degrees).
+One short simulation per pose (240 steps); deterministic like a drop. A quasi-static sink with
+a stability margin below PyBullet's ~1 mm collision margin can fall over here
+(gello_franka_l6's 0.34 mm and 0.63 mm poses 4 and 6 tip 21 and 106 degrees).
+
 Classification (the matching rule)
 ----------------------------------
 With ``R`` the settled orientation (part frame to world), the table normal in the part frame is
@@ -107,6 +118,12 @@ FORMAT = "ppgp.drops/1"
 DEFAULT_N = 2000
 DEFAULT_HEIGHT = 0.015
 """m: NOTES, drops from 1-2 cm agree best with the quasi-static model (10-20 cm disagree more)."""
+STAND_TIME = 1.0
+"""s: how long a pose placed on the table is held before its tip is measured."""
+STAND_TILT_DEG = 5.0
+"""Degrees: a placed pose that tips more than this has fallen over. A pose that stands settles
+within 0.5-1.5 degrees of its facet (the coacd pieces' hull is not quite the mesh's); one that
+falls ends on another facet, tens of degrees away (gello_franka_l6: 21 and 106 degrees)."""
 MIN_LISTED = 0.001
 """Poses with a smaller predicted probability are listed only if a drop landed on them."""
 
@@ -259,12 +276,9 @@ def start_pose(vertices: np.ndarray, quaternion, height: float) -> np.ndarray:
     return np.array([0.0, 0.0, float(height) - float((vertices @ R[2]).min())])
 
 
-def drop_once(body, settings: DropSettings, height: float, quaternion, world) -> DropResult:
-    """Drop ``body`` (a :class:`sim.body.PartBody`) once in ``world`` (a
-    :class:`sim.world.World`, emptied first).
-
-    Deterministic: the same arguments give bitwise the same result in any process.
-    """
+def _scene(body, settings: DropSettings, height: float, quaternion, world) -> int:
+    """Empty ``world``, add the plane and the part at rest in orientation ``quaternion`` with
+    its lowest collision vertex ``height`` (m) above it (module docstring); the part's id."""
     quaternion = [float(v) for v in quaternion]
     position = start_pose(body_vertices(body.urdf_path), quaternion, height)
     world.reset(settings.timestep, settings.solver_iterations, settings.gravity,
@@ -273,8 +287,16 @@ def drop_once(body, settings: DropSettings, height: float, quaternion, world) ->
     T = np.eye(4)
     T[:3, :3] = rotation_matrices(np.asarray(quaternion)[None])[0]
     T[:3, 3] = position
-    part = world.load_part(body, T, settings.mu)
+    return world.load_part(body, T, settings.mu)
 
+
+def drop_once(body, settings: DropSettings, height: float, quaternion, world) -> DropResult:
+    """Drop ``body`` (a :class:`sim.body.PartBody`) once in ``world`` (a
+    :class:`sim.world.World`, emptied first).
+
+    Deterministic: the same arguments give bitwise the same result in any process.
+    """
+    part = _scene(body, settings, height, quaternion, world)
     dt = settings.timestep
     max_steps = int(math.ceil(settings.max_time / dt))
     rest_steps = max(1, int(math.ceil(settings.rest_time / dt)))
@@ -341,9 +363,8 @@ def drop_task(body, settings: DropSettings, height: float, seed: int, index: int
     return drop_once(body, settings, height, drop_orientation(seed, index), process_world())
 
 
-def run_drops(body, n: int, seed: int, height: float, settings: DropSettings,
-              workers: int = 1, progress: bool = True) -> list[DropResult]:
-    """The ``n`` drops of a run, in index order (independent of ``workers``).
+def _run(task, items: list, workers: int, progress: bool, unit: str) -> list:
+    """``[task(item) for item in items]``, in order (independent of ``workers``).
 
     ``workers == 1`` runs them in this process (its world, kept for later calls); otherwise a
     pool of ``workers`` processes (:func:`planner.validate.pool_size`: at most one per CPU)
@@ -351,25 +372,76 @@ def run_drops(body, n: int, seed: int, height: float, settings: DropSettings,
     """
     from tqdm import tqdm
 
-    workers = pool_size(workers, n)
-
-    task = partial(drop_task, body, settings, float(height), int(seed))
-    results: list[DropResult] = []
-    with tqdm(total=n, desc="drops", unit="drop", leave=False,
+    workers = pool_size(workers, len(items))
+    results: list = []
+    with tqdm(total=len(items), desc=f"{unit}s", unit=unit, leave=False,
               disable=None if progress else True) as bar:
         if workers == 1:
-            for i in range(n):
-                results.append(task(i))
+            for item in items:
+                results.append(task(item))
                 bar.update(1)
         else:
             context = multiprocessing.get_context("spawn")
-            chunk = max(1, min(32, n // (8 * workers)))
+            chunk = max(1, min(32, len(items) // (8 * workers)))
             with single_threaded_children(), \
                     ProcessPoolExecutor(workers, mp_context=context) as pool:
-                for result in pool.map(task, range(n), chunksize=chunk):
+                for result in pool.map(task, items, chunksize=chunk):
                     results.append(result)
                     bar.update(1)
     return results
+
+
+def run_drops(body, n: int, seed: int, height: float, settings: DropSettings,
+              workers: int = 1, progress: bool = True) -> list[DropResult]:
+    """The ``n`` drops of a run, in index order (independent of ``workers``, see :func:`_run`)."""
+    task = partial(drop_task, body, settings, float(height), int(seed))
+    return _run(task, list(range(n)), workers, progress, "drop")
+
+
+# ------------------------------------------------------------------------- standing
+
+
+def stand_once(body, settings: DropSettings, quaternion, hold_time: float, world) -> float:
+    """Degrees the part tips when placed at rest in orientation ``quaternion`` ([x, y, z, w],
+    part frame to world) with its lowest collision vertex on the plane and left for
+    ``hold_time`` simulated seconds (module docstring, "Standing"): the angle between the
+    table normal in the part frame at the end and at the start. Deterministic, like
+    :func:`drop_once`."""
+    part = _scene(body, settings, 0.0, quaternion, world)
+    start = _table_normal([float(v) for v in quaternion])
+    for _ in range(max(1, int(math.ceil(hold_time / settings.timestep)))):
+        world.step()
+    end = _table_normal(world.position_orientation(part)[1])
+    cosine = sum(a * b for a, b in zip(start, end))
+    return math.degrees(math.acos(max(-1.0, min(1.0, cosine))))
+
+
+def stand_task(body, settings: DropSettings, hold_time: float, quaternion) -> float:
+    """:func:`stand_once` in this process's own world (a picklable task, as :func:`drop_task`)."""
+    from sim.world import process_world
+
+    return stand_once(body, settings, quaternion, hold_time, process_world())
+
+
+def stand_test(body, transforms, settings: DropSettings | None = None,
+               hold_time: float = STAND_TIME, workers: int = 1,
+               progress: bool = True) -> np.ndarray:
+    """(k,) float, degrees each pose tips in :data:`STAND_TIME` s (:func:`stand_once`).
+
+    body : sim.body.PartBody of the TRUE part
+    transforms : (k, 4, 4) float, each pose's ``T_table_part`` (only its rotation is used: the
+        part is placed with its lowest collision vertex on the table)
+    A pose stands when its tip is at most :data:`STAND_TILT_DEG`.
+    """
+    from sim.body import matrix_to_quaternion
+
+    settings = DropSettings() if settings is None else settings
+    check_real(hold_time, "--hold-time", "the time a placed pose is held in seconds", 0.0,
+               60.0, low_open=True, hint="e.g. 1")
+    quaternions = [tuple(matrix_to_quaternion(np.asarray(T, dtype=float)[:3, :3]))
+                   for T in transforms]
+    task = partial(stand_task, body, settings, float(hold_time))
+    return np.array(_run(task, quaternions, workers, progress, "pose"), dtype=float)
 
 
 # ------------------------------------------------------------------------- comparison
@@ -393,6 +465,21 @@ def classify(quaternions, settled, normals, tolerance_deg: float) -> tuple[np.nd
     return np.where(matched, nearest, -1), angle
 
 
+def pose_counts(results: list[DropResult], poses, tolerance_deg: float
+                ) -> tuple[np.ndarray, int, int]:
+    """Where the drops ``results`` came to rest, against ``poses`` (K StablePose, all sinks).
+
+    Returns ``counts`` (K,) int, the drops matched to each pose (:func:`classify`), and the
+    numbers of drops ``unmatched`` (unsettled ones included) and ``unsettled``;
+    ``counts.sum() + unmatched == len(results)``.
+    """
+    settled = np.array([r.settled for r in results], dtype=bool)
+    pose, _ = classify(np.array([r.quaternion for r in results], dtype=float).reshape(-1, 4),
+                       settled, [pose.normal for pose in poses], tolerance_deg)
+    counts = np.bincount(pose[pose >= 0], minlength=len(poses))
+    return counts, int((pose < 0).sum()), int((~settled).sum())
+
+
 def tv_distance(predicted: np.ndarray, counts: np.ndarray, unmatched: int) -> float:
     """Total variation distance between ``predicted`` (K,) (sums to 1, nothing on unmatched)
     and the observed counts per pose (K,) plus ``unmatched``, over the K + 1 buckets."""
@@ -412,6 +499,16 @@ def noise_floor(predicted: np.ndarray, n: int, seed: int, draws: int = 1000) -> 
 
 
 # ------------------------------------------------------------------------- the test
+
+
+def body_record(body, density: float | None) -> dict:
+    """``{pieces, mass (kg), density (kg/m^3, None: not known), coacd_threshold}`` of a
+    sim.body.PartBody, as documents record the simulated body."""
+    from sim.body import read_manifest
+
+    return {"pieces": int(body.pieces), "mass": float(body.mass),
+            "density": None if density is None else float(density),
+            "coacd_threshold": float(read_manifest(body)["threshold"])}
 
 
 def check_arguments(n, seed, height, workers) -> None:
@@ -447,8 +544,6 @@ def drop_test(part, body, poses=None, n: int = DEFAULT_N, seed: int = 0,
     if body.part_sha256 != part.sha256:
         raise PpgpError(f"the part body {body.urdf_path} was made for another part (hash "
                         f"{body.part_sha256[:12]}, part {part.name} has {part.sha256[:12]})")
-    from sim.body import read_manifest
-
     if poses is None:
         from planner.owner.stable_poses import part_stable_poses
 
@@ -462,19 +557,13 @@ def drop_test(part, body, poses=None, n: int = DEFAULT_N, seed: int = 0,
     if len(results) != n:
         raise ValueError(f"{len(results)} drop results for n = {n}")
 
-    settled = np.array([r.settled for r in results], dtype=bool)
-    pose, _ = classify([r.quaternion for r in results], settled,
-                       [pose.normal for pose in poses], settings.tolerance_deg)
-    counts = np.bincount(pose[pose >= 0], minlength=len(poses))
-    unmatched = int((pose < 0).sum())
+    counts, unmatched, unsettled = pose_counts(results, poses, settings.tolerance_deg)
     rest = [r.rest_time for r in results if r.settled]
 
     document = {
         "format": FORMAT,
         **part.identity(),
-        "body": {"pieces": int(body.pieces), "mass": float(body.mass),
-                 "density": None if density is None else float(density),
-                 "coacd_threshold": float(read_manifest(body)["threshold"])},
+        "body": body_record(body, density),
         "n": int(n),
         "seed": int(seed),
         "height": float(height),
@@ -483,7 +572,7 @@ def drop_test(part, body, poses=None, n: int = DEFAULT_N, seed: int = 0,
         "tv_distance": tv_distance(predicted, counts, unmatched),
         "unmatched_fraction": unmatched / n,
         "unmatched": unmatched,
-        "unsettled": int((~settled).sum()),
+        "unsettled": unsettled,
         "rocking": int(sum(bool(r.rocking) for r in results)),
         "noise_floor": noise_floor(predicted, n, seed, settings.noise_draws),
         "mean_rest_time": float(np.mean(rest)) if rest else None,

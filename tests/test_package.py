@@ -138,7 +138,8 @@ def test_the_zip_holds_the_members_and_manifest_keys_and_nothing_private(connect
     assert distance.min() > 1e-6
     fields = {f.name for f in dataclasses.fields(UploadPackage)}
     assert fields == {"vertices", "faces", "roles", "poses", "T_file_part", "scale_to_m",
-                      "units", "method", "part_sha256"}
+                      "units", "method", "part_sha256", "pose_model"}
+    assert manifest["pose_model"] == {"name": "quasi-static", "stand_check": None}
 
 
 def test_build_package_keeps_the_poses_at_or_above_min_prob(connector):

@@ -11,11 +11,12 @@ from __future__ import annotations
 
 from planner.errors import PpgpError
 from planner.owner.part import Part
-from planner.owner.stable_poses import StablePose, select_poses
-from planner.package import PackagePose, UploadPackage
+from planner.owner.pose_file import package_poses, poses_document
+from planner.owner.stable_poses import StablePose
+from planner.package import UploadPackage
 
 
-def build_package(part: Part, masked, poses: list[StablePose],
+def build_package(part: Part, masked, poses: list[StablePose] | dict,
                   min_prob: float = 0.01) -> UploadPackage:
     """The upload package for ``part`` masked as ``masked``.
 
@@ -23,30 +24,28 @@ def build_package(part: Part, masked, poses: list[StablePose],
     masked : a planner.owner.masking.MaskedPart of ``part``: ``vertices`` (V, 3) float, part
         frame, metres; ``faces`` (F, 3) int; ``roles`` (F,) uint8; ``method``
     poses : all stable poses of the TRUE part, most probable first, as
-        ``compute_stable_poses(part.mesh, center_mass=[0, 0, 0])`` returns them
-    min_prob : keep the poses with probability >= min_prob (the threshold p); a pose's id is
-        its rank among all sinks, as in the poses file
+        ``compute_stable_poses(part.mesh, center_mass=[0, 0, 0])`` returns them (the
+        quasi-static model, not placed in physics), or a ``ppgp.poses/1`` document of the part
+        (:mod:`planner.owner.pose_file`: any model, with its stand flags)
+    min_prob : keep the poses with probability >= min_prob (and > 0) (the threshold p); a
+        pose's id is its rank among all sinks, as in the poses file
 
     Raises PpgpError when no pose reaches ``min_prob`` (planning needs one) or the masked mesh
     breaks a package rule.
     """
-    kept = select_poses(poses, min_prob)
-    if not kept:
-        best = max((pose.probability for pose in poses), default=0.0)
-        raise PpgpError(
-            f"no stable pose of {part.name} has probability >= {min_prob} (the most probable "
-            f"has {best:.4g}): lower --min-prob"
-        )
+    document = poses if isinstance(poses, dict) else poses_document(part, poses, 0.0)
+    if document["part_sha256"] != part.sha256:
+        raise PpgpError(f"the poses were computed for another part than {part.name}")
+    kept, model = package_poses(document, min_prob)
     return UploadPackage(
         vertices=masked.vertices,
         faces=masked.faces,
         roles=masked.roles,
-        poses=tuple(PackagePose(id=rank, probability=pose.probability,
-                                T_table_part=pose.T_table_part)
-                    for rank, pose in enumerate(kept)),
+        poses=kept,
         T_file_part=part.T_file_part,
         scale_to_m=part.scale_to_m,
         units=part.units,
         method=masked.method,
         part_sha256=part.sha256,
+        pose_model=model,
     )

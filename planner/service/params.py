@@ -18,7 +18,7 @@ from dataclasses import asdict, dataclass, field, fields
 from grippers import ParallelJawGripper, list_presets, load_gripper
 from grippers.errors import GripperError
 from planner.errors import PpgpError
-from planner.validate import check_int, check_real
+from planner.validate import check_bool, check_int, check_real
 
 DEFAULT_CAP = 20_000
 """Most candidate contacts (an area-weighted subsample above it)."""
@@ -100,6 +100,8 @@ class PlanParams:
     metric : ``"pf"`` or ``"ps"`` (:data:`METRICS`), the robustness that thresholds and ranks
     eps : float > 0, edge length threshold of the subdivision (m)
     min_prob : float in [0, 1), plan the stable poses with at least this probability
+    keep_fallen : bool, also plan the poses the owner placed in physics and saw fall over
+        (``stands`` false in the package); by default they are skipped
     min_width : float >= 0, narrowest grasp (m); below it the jaws would pinch a sliver
     contact_cap : int >= 1, most candidate contacts (area-weighted subsample above it)
     backoff : float, approach distance checked for collisions (m)
@@ -116,6 +118,7 @@ class PlanParams:
     metric: str = "pf"
     eps: float = 0.02
     min_prob: float = 0.01
+    keep_fallen: bool = False
     min_width: float = 0.002
     contact_cap: int = DEFAULT_CAP
     backoff: float = DEFAULT_BACKOFF
@@ -134,6 +137,7 @@ class PlanParams:
                    hint="e.g. 0.02")
         check_real(self.min_prob, "--min-prob", "the stable pose threshold", 0.0, 1.0,
                    high_open=True, hint="e.g. 0.01")
+        check_bool(self.keep_fallen, "--keep-fallen")
         check_real(self.min_width, "plan parameter min_width", "the narrowest grasp in metres",
                    0.0, hint="e.g. 0.002")
         check_int(self.contact_cap, "plan parameter contact_cap", "the most candidate contacts",
@@ -159,15 +163,20 @@ class PlanParams:
         return record
 
 
-def planned_poses(package, min_prob: float) -> list:
+def planned_poses(package, min_prob: float, keep_fallen: bool = False) -> list:
     """The (index, pose) of the package's stable poses that are planned: those with
-    probability >= ``min_prob`` (PpgpError when there is none). ``package`` is an
-    :class:`~planner.package.UploadPackage`."""
+    probability >= ``min_prob`` that did not fall over when the owner placed them
+    (``stands`` is not False), or all of those with ``keep_fallen`` (PpgpError when there is
+    none). ``package`` is an :class:`~planner.package.UploadPackage`."""
     poses = [(i, p) for i, p in enumerate(package.poses) if p.probability >= min_prob]
     if not poses:
         raise PpgpError(f"no stable pose of the package has probability >= {min_prob}: "
                         "lower --min-prob")
-    return poses
+    standing = [(i, p) for i, p in poses if keep_fallen or p.stands is not False]
+    if not standing:
+        raise PpgpError(f"every stable pose with probability >= {min_prob} fell over when "
+                        "placed in physics: lower --min-prob, or plan them with --keep-fallen")
+    return standing
 
 
 # ------------------------------------------------------------------------ the planning request

@@ -12,7 +12,8 @@ Steps (paper Algorithm 1; module names in brackets):
    friction-cone test at the nominal contacts [candidates], shuffled with the seed. One shuffle
    serves every stable pose (Algorithm 1 shuffles per pose; the law of the candidate order is
    the same, and P_F, which does not depend on the pose, is then computed once per candidate).
-3. For each stable pose with probability >= ``min_prob``, walk the shuffled candidates in fixed
+3. For each stable pose with probability >= ``min_prob`` (and not flagged as falling over, unless
+   ``keep_fallen``), walk the shuffled candidates in fixed
    blocks of ``BLOCK`` grasps, cheapest test first: choose the approach most aligned with the
    downward table normal, slide the gripper back along the pads where its fingertips would
    meet the table (:meth:`CollisionChecker.grasp_frames`, recorded as the grasp's ``slide``),
@@ -377,7 +378,7 @@ def plan_grasps(package: UploadPackage, gripper: ParallelJawGripper, params: Pla
                                margin=params.clearance_margin)
     cache = _Robustness(package, candidates, gripper, params, streams, workers, checker)
     without = []  # (checker, robustness) without the margin, made when a pose needs them
-    poses = planned_poses(package, params.min_prob)
+    poses = planned_poses(package, params.min_prob, params.keep_fallen)
     total = len(candidates.widths)
     step = (lambda k: progress(k, total)) if progress else (lambda k: None)
     records = []

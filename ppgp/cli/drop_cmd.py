@@ -30,6 +30,14 @@ PILOT_DROPS = 3
 """Drops timed (after one that starts the physics client) for the run-time estimate."""
 
 
+def check_drop_count(n: int) -> None:
+    """Refuse more than :data:`MAX_DROPS` drops (PpgpError, one line)."""
+    if n > MAX_DROPS:
+        raise PpgpError(f"--n {n}: give at most {MAX_DROPS} drops ({MAX_DROPS} take 2-3 hours on "
+                        "one core, and their noise floor is already 1/7 of the one at 2000, so "
+                        "more measure nothing new); 2000 is the default")
+
+
 def _duration(seconds: float) -> str:
     """``seconds`` for a person: s, min, h or days, two significant digits."""
     for unit, size in (("days", 86400.0), ("h", 3600.0), ("min", 60.0)):
@@ -68,10 +76,7 @@ def drop_command(part, units, max_faces, n, seed, workers, height, tolerance, de
     from sim.drop import DropSettings, check_arguments, drop_task, drop_test, run_drops
 
     settings = DropSettings(tolerance_deg=tolerance)
-    if n > MAX_DROPS:
-        raise PpgpError(f"--n {n}: give at most {MAX_DROPS} drops ({MAX_DROPS} take 2-3 hours on "
-                        "one core, and their noise floor is already 1/7 of the one at 2000, so "
-                        "more measure nothing new); 2000 is the default")
+    check_drop_count(n)
     check_arguments(n, seed, height, workers)  # before the slow steps
     loaded = open_part(part, units, max_faces)
 

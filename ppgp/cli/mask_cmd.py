@@ -8,6 +8,7 @@ from planner.jsonio import write_bytes_atomic
 from planner.owner.labels import read_labels
 from planner.owner.masking import METHODS, mask_part
 from planner.owner.mesh_export import check_export_path, masked_mesh_bytes
+from planner.owner.pose_file import read_poses
 from planner.owner.stable_poses import part_stable_poses
 from planner.owner.upload import build_package
 from planner.package import write_package
@@ -19,8 +20,9 @@ from ppgp.cli.poses_cmd import min_prob_option
 
 @click.command("mask", help=(
     "Mask the private zone of PART and write the upload package.\n\n"
-    "The stable poses are computed on the TRUE part before masking and travel in the package "
-    f"with the masked mesh, its face roles and T_file_part; nothing else.\n\n{PART_HELP}"))
+    "The stable poses are computed on the TRUE part before masking (quasi-static, or read "
+    "from --poses) and travel in the package with the masked mesh, its face roles and "
+    f"T_file_part; nothing else.\n\n{PART_HELP}"))
 @part_options
 @click.option("--labels", "labels_path", type=click.Path(dir_okay=False), required=True,
               help="labels.json from 'ppgp label' for this part.")
@@ -28,20 +30,25 @@ from ppgp.cli.poses_cmd import min_prob_option
               help="delete the private faces, or replace each private component by its "
                    "bounding box (bbox) or convex hull (hull), zippered to the public surface.")
 @min_prob_option
+@click.option("--poses", "poses_path", type=click.Path(dir_okay=False), default=None,
+              help="poses.json from 'ppgp poses' for this part: its model's probabilities "
+                   "and stand flags go in the package  [default: the quasi-static poses, "
+                   "not placed in physics].")
 @click.option("-o", "--output", type=click.Path(dir_okay=False), required=True,
               help="Where to write the upload package (part.ppgp).")
 @click.option("--export-mesh", type=click.Path(dir_okay=False), default=None,
               help="Also write the masked mesh (stl/obj/ply/off/glb) in the input file's frame "
                    "and units, so it overlays the original in any viewer.")
-def mask_command(part, units, max_faces, labels_path, method, min_prob, output, export_mesh):
+def mask_command(part, units, max_faces, labels_path, method, min_prob, poses_path, output,
+                 export_mesh):
     if export_mesh:
         check_export_path(export_mesh)  # before the slow steps and before any file is written
     loaded = open_part(part, units, max_faces)
     labels = read_labels(labels_path, loaded)
+    poses = part_stable_poses(loaded) if poses_path is None else read_poses(poses_path, loaded)
     masked = mask_part(loaded, labels.private, method)
     for note in masked.notes:
         say(f"{loaded.name}: {note}")
-    poses = part_stable_poses(loaded)
     package = build_package(loaded, masked, poses, min_prob=min_prob)
     exported = masked_mesh_bytes(loaded, masked, export_mesh) if export_mesh else None
     write_package(output, package)
@@ -51,4 +58,4 @@ def mask_command(part, units, max_faces, labels_path, method, min_prob, output, 
     say(f"{method}: {len(masked.faces)} faces ({public} public, {len(masked.faces) - public} "
         f"mask), {masked.components} private components, "
         f"{'watertight' if masked.watertight else 'not watertight'}, "
-        f"{len(package.poses)} stable poses -> {output}")
+        f"{len(package.poses)} stable poses ({package.pose_model['name']}) -> {output}")

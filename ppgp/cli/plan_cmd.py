@@ -46,6 +46,9 @@ def gripper_option(func):
               help=f"Mean friction coefficient, in [0, {MAX_MU:g}].")
 @click.option("--min-prob", type=float, default=DEFAULTS.min_prob, show_default=True,
               help="Plan the stable poses with at least this probability.")
+@click.option("--keep-fallen", is_flag=True, default=False,
+              help="Also plan the poses that fell over when the owner placed them in physics "
+                   "('ppgp poses' stand check; skipped by default).")
 @click.option("--seed", type=int, default=DEFAULTS.seed, show_default=True,
               help="Seed of every random step; same inputs and seed, same bytes.")
 @click.option("--workers", type=int, default=1, show_default=True,
@@ -66,14 +69,14 @@ def gripper_option(func):
               help="Where to write grasps.json (format ppgp.grasps/1, see docs/formats.md).")
 @click.pass_context
 def plan_command(ctx, package_path, gripper, n, tau, metric, clearance_margin, eps, samples,
-                 mu, min_prob, seed, workers, timing, service, token_file, job_id, output):
+                 mu, min_prob, keep_fallen, seed, workers, timing, service, token_file, job_id, output):
     """Plan robust, collision-free grasps for each stable pose of PACKAGE (part.ppgp).
 
     The planner sees the upload package and nothing else: the masked mesh, its face roles and
     the stable poses. Grasps touch public faces only and are ranked by the metric. With
     --service URL the planning runs on a planning service, and only the package is sent.
     """
-    params = PlanParams(n=n, tau=tau, metric=metric, eps=eps, min_prob=min_prob, seed=seed,
+    params = PlanParams(n=n, tau=tau, metric=metric, eps=eps, min_prob=min_prob, keep_fallen=keep_fallen, seed=seed,
                         clearance_margin=clearance_margin,
                         robustness=RobustnessParams(samples=samples, mu=mu))
     pool_size(workers, 1)  # a bad count is refused before the package is read

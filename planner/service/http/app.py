@@ -266,7 +266,7 @@ def create_app(store: JobStore, runner: Runner, tokens: TokenBook, limits: Limit
         def check():
             package = read_package(data)
             gripper, params = read_request(raw)
-            return package, gripper, params, planned_poses(package, params.min_prob)
+            return package, gripper, params, planned_poses(package, params.min_prob, params.keep_fallen)
 
         try:
             package, gripper, params, poses = await run_in_threadpool(check)
