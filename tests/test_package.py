@@ -90,7 +90,8 @@ def assert_same(a: UploadPackage, b: UploadPackage) -> None:
         if isinstance(x, np.ndarray):
             assert x.dtype == y.dtype and np.array_equal(x, y), field.name
         elif field.name == "poses":
-            assert [(p.id, p.probability) for p in x] == [(p.id, p.probability) for p in y]
+            assert [(p.id, p.probability, p.stands) for p in x] == \
+                [(p.id, p.probability, p.stands) for p in y]
             assert all(np.array_equal(p.T_table_part, q.T_table_part) for p, q in zip(x, y))
         else:
             assert x == y and type(x) is type(y), field.name
@@ -250,6 +251,21 @@ BAD = {
         "strictly increasing"),
     "no pose": (lambda d, m: edit_manifest(m, lambda j: j.update(poses=[])),
                 "no stable pose"),
+    "unknown pose model": (
+        lambda d, m: edit_manifest(m, lambda j: j["pose_model"].update(name="magic")),
+        "pose_model must be an object whose name is one of quasi-static, drops"),
+    "pose model without stand_check": (
+        lambda d, m: edit_manifest(m, lambda j: j["pose_model"].pop("stand_check")),
+        "pose_model lacks stand_check"),
+    "pose model carrying a list": (  # no room for coordinates beside the masked mesh
+        lambda d, m: edit_manifest(m, lambda j: j["pose_model"].update(hull=[[0.0, 0.1, 0.2]])),
+        "pose_model must hold numbers, strings, booleans, null and objects"),
+    "stands not a bool": (
+        lambda d, m: edit_manifest(m, lambda j: j["poses"][0].update(stands="yes")),
+        "pose 0: stands must be true, false or null"),
+    "quasi-static probabilities increasing": (
+        lambda d, m: edit_manifest(m, lambda j: j["poses"][1].update(probability=0.9)),
+        "must not increase with the pose id"),
     "vertices changed dtype": (lambda d, m: edit_array(m, "vertices.npy",
                                                        lambda v: v.astype(np.float32)),
                                "vertices.npy has dtype float32"),
@@ -320,6 +336,31 @@ def test_a_bad_package_is_refused_with_one_line_saying_what(case, good_bytes, tm
     assert "\n" not in message
     assert message.startswith(f"upload package {path} is not valid: "), message
     assert fragment in message, message
+
+
+def test_an_older_manifest_reads_as_quasi_static_and_unchecked(good_bytes, package):
+    def strip(manifest):
+        manifest.pop("pose_model")
+        for pose in manifest["poses"]:
+            pose.pop("stands")
+
+    old = read_package(edit_manifest(members_of(good_bytes), strip))
+    assert old.pose_model == {"name": "quasi-static", "stand_check": None}
+    assert all(p.stands is None for p in old.poses)
+    assert package_bytes(old) == good_bytes
+
+
+def test_drop_probabilities_need_not_fall_with_the_id_and_round_trip(package):
+    """Ids are quasi-static ranks; a drops model's probabilities may rise along them."""
+    poses = tuple(dataclasses.replace(p, probability=q, stands=s) for p, q, s in
+                  zip(package.poses[:3], (0.1, 0.5, 0.3), (True, False, None)))
+    model = {"name": "drops", "n": 2000, "seed": 0, "height": 0.015,
+             "settings": {"mu": 0.5}, "stand_check": {"hold_time": 1.0, "max_tilt_deg": 5.0}}
+    drops = dataclasses.replace(package, poses=poses, pose_model=model)
+    again = read_package(package_bytes(drops))
+    assert_same(drops, again)
+    with pytest.raises(PpgpError, match="must not increase"):
+        dataclasses.replace(drops, pose_model={"name": "quasi-static", "stand_check": None})
 
 
 def test_the_good_bytes_pass_the_test_helpers(good_bytes):
