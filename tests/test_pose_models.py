@@ -137,7 +137,7 @@ def test_a_package_from_a_drops_file_carries_the_model_and_no_true_geometry(flat
         assert secret not in text, secret
 
 
-def test_a_poses_file_of_another_part_is_refused(flat, tmp_path):
+def test_a_poses_file_of_another_part_is_refused(flat):
     _, _, (one, _) = flat
     other = load_part("builtin:connector")
     with pytest.raises(PpgpError, match="was made for another part"):
@@ -219,3 +219,21 @@ def test_planning_skips_poses_that_fall_over_unless_asked(gello):
 @pytest.mark.shared_parts
 def test_the_stand_check_is_deterministic(gello, tmp_path, coacd_cache):
     assert _gello_poses(tmp_path / "again.json", coacd_cache).read_bytes() == gello.read_bytes()
+
+
+def test_mask_takes_a_poses_file_of_its_part_only(flat, tmp_path):
+    """``ppgp mask --poses``: a quasi-static poses file gives the package ``ppgp mask`` makes
+    without one, byte for byte; a poses file of another part is one line, exit 2."""
+    _, _, (drops, _) = flat
+    spec = "builtin:locating_block"
+    labels, poses = tmp_path / "labels.json", tmp_path / "poses.json"
+    assert run_cli("label", spec, "--feature", "locating_pin", "-o", labels).exit_code == 0
+    assert run_cli("poses", spec, "-o", poses).exit_code == 0
+    mask = ("mask", spec, "--labels", labels, "--method", "hull")
+    assert run_cli(*mask, "-o", tmp_path / "a.ppgp").exit_code == 0
+    result = run_cli(*mask, "--poses", poses, "-o", tmp_path / "b.ppgp")
+    assert result.exit_code == 0, result.stderr
+    assert (tmp_path / "a.ppgp").read_bytes() == (tmp_path / "b.ppgp").read_bytes()
+    result = run_cli(*mask, "--poses", drops, "-o", tmp_path / "c.ppgp")
+    assert_user_error(result, "was made for another part")
+    assert not (tmp_path / "c.ppgp").exists()

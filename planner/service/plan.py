@@ -12,11 +12,11 @@ Steps (paper Algorithm 1; module names in brackets):
    friction-cone test at the nominal contacts [candidates], shuffled with the seed. One shuffle
    serves every stable pose (Algorithm 1 shuffles per pose; the law of the candidate order is
    the same, and P_F, which does not depend on the pose, is then computed once per candidate).
-3. For each stable pose with probability >= ``min_prob`` (and not flagged as falling over, unless
-   ``keep_fallen``), walk the shuffled candidates in fixed
-   blocks of ``BLOCK`` grasps, cheapest test first: choose the approach most aligned with the
-   downward table normal, slide the gripper back along the pads where its fingertips would
-   meet the table (:meth:`CollisionChecker.grasp_frames`, recorded as the grasp's ``slide``),
+3. For each stable pose with probability >= ``min_prob`` (and, unless ``keep_fallen``, not
+   flagged as falling over), walk the shuffled candidates in fixed blocks of ``BLOCK``
+   grasps, cheapest test first: choose the approach most aligned with the downward table
+   normal, slide the gripper back along the pads where its fingertips would meet the table
+   (:meth:`CollisionChecker.grasp_frames`, recorded as the grasp's ``slide``),
    and check the gripper against the table, the inside of the solid and
    the masked mesh along the approach, every gripper box grown by ``clearance_margin``
    [gripper_pose, collision]; the metric by Monte Carlo for the collision-free candidates
