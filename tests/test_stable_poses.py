@@ -11,7 +11,8 @@ import trimesh
 
 from planner.errors import PpgpError
 from planner.owner import stable_poses as sp
-from planner.owner.stable_poses import StablePose, compute_stable_poses, select_poses
+from planner.owner.pose_file import PoseEstimate
+from planner.owner.stable_poses import StablePose, compute_stable_poses
 from planner.owner.builtin import BUILTIN_NAMES
 from planner.owner.part import load_part
 from tests.conftest import SHARED_NAMES, shared_param, shared_path, shared_row
@@ -437,25 +438,26 @@ def test_default_com_is_the_mesh_centre_of_mass():
     assert [p.probability for p in default] == [p.probability for p in explicit]
 
 
-# ---------------------------------------------------------------- select_poses
+# ---------------------------------------------------------------- the threshold
 
 
-def test_select_poses_thresholds_and_keeps_order():
+def test_the_threshold_keeps_a_prefix_of_the_quasi_static_poses():
     poses = compute_stable_poses(trimesh.creation.box((0.02, 0.05, 0.2)))
-    assert select_poses(poses, 0.0) == poses
-    assert select_poses(poses) == poses[:4]  # the two 0.02 x 0.05 ends are at 0.0077 each
+    estimate = PoseEstimate.quasi_static(poses)
+    assert estimate.listed(0.0).tolist() == list(range(len(poses)))
+    assert estimate.listed(0.01).tolist() == [0, 1, 2, 3]  # the 0.02 x 0.05 ends: 0.0077 each
     cut = poses[2].probability
-    kept = select_poses(poses, cut)
-    assert kept == [p for p in poses if p.probability >= cut] and len(kept) >= 3
-    assert kept == poses[: len(kept)]
-    assert select_poses(poses, 0.99) == []
-    assert select_poses([], 0.5) == []
+    kept = estimate.listed(cut).tolist()
+    assert kept == [k for k, p in enumerate(poses) if p.probability >= cut] and len(kept) >= 3
+    assert kept == list(range(len(kept)))
+    assert estimate.listed(0.99).tolist() == []
+    assert PoseEstimate.quasi_static([]).listed(0.5).tolist() == []
 
 
 @pytest.mark.parametrize("bad", [-0.1, 1.0, 1.5, float("nan")])
-def test_select_poses_rejects_thresholds_outside_0_1(bad):
+def test_thresholds_outside_0_1_are_refused(bad):
     with pytest.raises(PpgpError, match=r"\[0, 1\)"):
-        select_poses([], bad)
+        PoseEstimate.quasi_static([]).listed(bad)
 
 
 # ---------------------------------------------------------------- errors

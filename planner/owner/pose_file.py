@@ -40,7 +40,7 @@ import numpy as np
 from planner.errors import PpgpError
 from planner.jsonio import loads_strict
 from planner.owner.part import Part
-from planner.owner.stable_poses import StablePose
+from planner.owner.stable_poses import StablePose, check_min_prob
 from planner.package import PackagePose
 
 FORMAT = "ppgp.poses/1"
@@ -102,9 +102,7 @@ class PoseEstimate:
 
     def listed(self, min_prob: float) -> np.ndarray:
         """(k,) int: ids of the poses the file lists (module docstring), ascending."""
-        if not 0.0 <= min_prob < 1.0:
-            raise PpgpError(f"the stable pose threshold must be in [0, 1), got {min_prob!r}")
-        keep = self.probability >= min_prob
+        keep = self.probability >= check_min_prob(min_prob)
         if self.counts is not None:
             quasi = np.array([p.probability for p in self.poses], dtype=float)
             keep |= (self.counts == 0) & (quasi >= min_prob)
@@ -199,8 +197,7 @@ def package_poses(document: dict, min_prob: float) -> tuple[tuple[PackagePose, .
     """What the upload package carries of a poses document: the poses with probability >=
     ``min_prob`` and > 0 (ids and order kept, with their stand flags), and the pose model
     (``model`` without the simulated ``body``, with ``stand_check``'s hold time and tilt)."""
-    if not 0.0 <= min_prob < 1.0:
-        raise PpgpError(f"the stable pose threshold must be in [0, 1), got {min_prob!r}")
+    check_min_prob(min_prob)
     poses = tuple(
         PackagePose(id=r["id"], probability=r["probability"], T_table_part=r["T_table_part"],
                     stands=r["stands"])

@@ -139,14 +139,11 @@ def part_stable_poses(part) -> list[StablePose]:
     return compute_stable_poses(part.mesh, center_mass=[0.0, 0.0, 0.0])
 
 
-def select_poses(poses: list[StablePose], min_prob: float = 0.01) -> list[StablePose]:
-    """The poses with probability >= ``min_prob``, order kept (possibly none).
-
-    ``min_prob`` must be in [0, 1); anything else raises :class:`PpgpError`.
-    """
+def check_min_prob(min_prob: float) -> float:
+    """``min_prob`` if it is a stable pose threshold, in [0, 1); :class:`PpgpError` otherwise."""
     if not 0.0 <= min_prob < 1.0:
         raise PpgpError(f"the stable pose threshold must be in [0, 1), got {min_prob!r}")
-    return [pose for pose in poses if pose.probability >= min_prob]
+    return min_prob
 
 
 class _Hull(NamedTuple):

@@ -11,6 +11,7 @@ from planner.errors import PpgpError
 from planner.jsonio import write_json_atomic
 from planner.owner.pose_file import MODELS, PoseEstimate, poses_document
 from planner.owner.stable_poses import part_stable_poses
+from planner.validate import pool_size
 from ppgp.cli.app import say
 from ppgp.cli.options import (
     PART_HELP,
@@ -65,8 +66,6 @@ def min_prob_option(func):
               help="Where to write poses.json (format ppgp.poses/1, see docs/formats.md).")
 def poses_command(part, units, max_faces, min_prob, model, n, height, seed, workers,
                   stand_check, cache_dir, coacd_threshold, output):
-    from planner.validate import pool_size
-
     drops = model == "drops"
     given = {"--n": n, "--height": height, "--seed": seed}
     if not drops and any(v is not None for v in given.values()):
