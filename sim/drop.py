@@ -43,8 +43,10 @@ plane and friction), steps it for ``hold_time`` (:data:`STAND_TIME`, 1 s) and me
 angle between the table normal in the part frame at the end and at the start (the pose's
 support normal). The pose stands when that angle is at most :data:`STAND_TILT_DEG` (5 degrees).
 One short simulation per pose (240 steps); deterministic like a drop. A quasi-static sink with
-a stability margin below PyBullet's ~1 mm collision margin can fall over here
-(gello_franka_l6's 0.34 mm and 0.63 mm poses 4 and 6 tip 21 and 106 degrees).
+a stability margin below PyBullet's ~1 mm collision margin can fall over here: with the default
+coacd threshold (111 pieces) gello_franka_l6's 0.34 mm pose 4 and 0.63 mm pose 6 tip 21 and
+106 degrees while the mirror pose 5 (0.34 mm) stands; with 2 pieces (threshold 0.3) all three
+fall, with 8 (0.1) only pose 6. Which marginal poses stand depends on the decomposition.
 
 Classification (the matching rule)
 ----------------------------------
@@ -122,8 +124,9 @@ STAND_TIME = 1.0
 """s: how long a pose placed on the table is held before its tip is measured."""
 STAND_TILT_DEG = 5.0
 """Degrees: a placed pose that tips more than this has fallen over. A pose that stands settles
-within 0.5-1.5 degrees of its facet (the coacd pieces' hull is not quite the mesh's); one that
-falls ends on another facet, tens of degrees away (gello_franka_l6: 21 and 106 degrees)."""
+within 1.5 degrees of its facet (the coacd pieces' hull is not quite the mesh's); one that
+falls ends on another facet, tens of degrees away (21-106 degrees on gello_franka_l6,
+ariac_gear and so101_motor_holder)."""
 MIN_LISTED = 0.001
 """Poses with a smaller predicted probability are listed only if a drop landed on them."""
 
@@ -409,7 +412,7 @@ def stand_once(body, settings: DropSettings, quaternion, hold_time: float, world
     :func:`drop_once`."""
     part = _scene(body, settings, 0.0, quaternion, world)
     start = _table_normal([float(v) for v in quaternion])
-    for _ in range(max(1, int(math.ceil(hold_time / settings.timestep)))):
+    for _ in range(max(1, round(hold_time / settings.timestep))):
         world.step()
     end = _table_normal(world.position_orientation(part)[1])
     cosine = sum(a * b for a, b in zip(start, end))
