@@ -266,7 +266,8 @@ def create_app(store: JobStore, runner: Runner, tokens: TokenBook, limits: Limit
         def check():
             package = read_package(data)
             gripper, params = read_request(raw)
-            return package, gripper, params, planned_poses(package, params.min_prob, params.keep_fallen)
+            poses = planned_poses(package, params.min_prob, params.keep_fallen)
+            return package, gripper, params, poses
 
         try:
             package, gripper, params, poses = await run_in_threadpool(check)
