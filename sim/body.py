@@ -55,10 +55,13 @@ import importlib.metadata
 import json
 import logging
 import math
+import multiprocessing
 import os
 import shutil
 import tempfile
 import time
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -67,6 +70,7 @@ import numpy as np
 from planner.errors import PpgpError
 from planner.jsonio import current_umask, write_bytes_atomic
 from planner.validate import check_int, check_real
+from sim.threads import single_threaded_children
 
 FORMAT = "ppgp.part_body/1"
 DEFAULT_DENSITY = 1200.0
@@ -142,7 +146,21 @@ def _entry_key(part_sha256: str, threshold: float, seed: int) -> str:
     return f"{part_sha256[:12]}-{digest[:20]}"
 
 
-def _decompose(vertices: np.ndarray, faces: np.ndarray, threshold: float,
+def _decompose(name: str, vertices: np.ndarray, faces: np.ndarray, threshold: float,
+               seed: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    """coacd pieces of part ``name``'s mesh (:func:`_run_coacd`), run in a child process: coacd
+    aborts its process on some meshes (an assertion in its triangle intersection test on
+    so_d435_wrist_mount), which then becomes a one-line PpgpError here."""
+    context = multiprocessing.get_context("spawn")
+    with single_threaded_children(), ProcessPoolExecutor(1, mp_context=context) as pool:
+        try:
+            return pool.submit(_run_coacd, vertices, faces, threshold, seed).result()
+        except BrokenProcessPool:
+            raise PpgpError(f"coacd crashed decomposing part {name} (threshold {threshold:g}): "
+                            "try another --coacd-threshold, or repair the mesh") from None
+
+
+def _run_coacd(vertices: np.ndarray, faces: np.ndarray, threshold: float,
                seed: int) -> list[tuple[np.ndarray, np.ndarray]]:
     """coacd pieces of a mesh: list of ((v, 3) float, (f, 3) int), convex each."""
     import coacd
@@ -246,7 +264,7 @@ def _build_entry(final: Path, part, threshold: float, seed: int) -> None:
     try:
         tmp.chmod(0o777 & ~current_umask())  # mkdtemp makes 0700; a shared cache must stay readable
         start = time.perf_counter()
-        pieces = _decompose(part.mesh.vertices, part.mesh.faces, threshold, seed)
+        pieces = _decompose(part.name, part.mesh.vertices, part.mesh.faces, threshold, seed)
         seconds = time.perf_counter() - start
         if not pieces:
             raise PpgpError(f"coacd returned no convex pieces for part {part.name}: "

@@ -1,11 +1,14 @@
-"""The first coacd decomposition of a part is announced on stderr; a cached one is silent."""
+"""The first coacd decomposition of a part is announced on stderr; a cached one is silent; a
+coacd crash is a one-line error."""
 
 from __future__ import annotations
 
 import re
 
+import pytest
 import trimesh
 
+from tests.conftest import shared_path
 from tests.helpers import run_cli
 
 
@@ -26,3 +29,19 @@ def test_a_decomposition_is_announced_the_first_time_only(tmp_path):
     assert "ppgp: decomposing" not in again.stderr and "ppgp: decomposed" not in again.stderr
     coarse = run_cli(*args, "--coacd-threshold", 0.1, "-o", tmp_path / "coarse.json")
     assert "with coacd (threshold 0.1; first time" in coarse.stderr  # another cache entry
+
+
+@pytest.mark.shared_parts
+def test_a_part_coacd_crashes_on_is_one_line_and_exit_2_not_a_dead_process(tmp_path):
+    """coacd aborts its process on so_d435_wrist_mount (an assertion in its triangle
+    intersection test); the decomposition runs in a child, so ppgp says so in one line and
+    writes nothing to the cache."""
+    cache = tmp_path / "cache"
+    result = run_cli("drop", shared_path("so_d435_wrist_mount"), "--units", "mm", "--n", 1,
+                     "--cache", cache, "-o", tmp_path / "drops.json")
+    lines = [line for line in result.stderr.splitlines() if line.startswith("ppgp: error")]
+    assert result.exit_code == 2 and len(lines) == 1, result.stderr
+    assert "coacd crashed decomposing part so_d435_wrist_mount" in lines[0]
+    assert "--coacd-threshold" in lines[0]
+    assert not (tmp_path / "drops.json").exists()
+    assert not [p for p in (cache / "coacd").iterdir() if not p.name.startswith(".")]
