@@ -24,8 +24,8 @@ from __future__ import annotations
 import argparse
 import json
 from collections import defaultdict
+from dataclasses import replace
 from pathlib import Path
-from types import SimpleNamespace
 
 import numpy as np
 
@@ -33,6 +33,7 @@ from grippers import ParallelJawGripper
 from planner.package import read_package
 from sim.evaluation.calibration import calibration_report, paired_auc_difference
 from sim.evaluation.comparators import execution_scores
+from sim.simulate import read_grasps
 
 
 def _rows(path: Path) -> list[dict]:
@@ -42,15 +43,17 @@ def _rows(path: Path) -> list[dict]:
 def _scores(folder: Path, method: str, rows: list[dict], samples: int, seed: int) -> dict:
     """{(pose_id, grasp_id): {"p_f_exec", "p_s_exec"}} at the noise of ``rows`` (one execution,
     one noise): :func:`sim.evaluation.comparators.execution_scores`, as ``ppgp evaluate``."""
-    plan = json.loads((folder / f"tau0.{method}.grasps.json").read_text())
+    path = folder / f"tau0.{method}.grasps.json"
+    plan, grasps = json.loads(path.read_text()), read_grasps(path)
     wanted = defaultdict(set)
     for r in rows:
         wanted[r["pose_id"]].add(r["grasp_id"])
-    chosen = [{**pose, "grasps": [g for g in pose["grasps"] if g["id"] in wanted[pose["pose_id"]]]}
-              for pose in plan["poses"]]
+    chosen = tuple({**pose, "grasps": [g for g in pose["grasps"]
+                                        if g["id"] in wanted[pose["pose_id"]]]}
+                   for pose in grasps.poses)
     return execution_scores(read_package(folder / f"{method}.ppgp"),
                             ParallelJawGripper.from_dict(plan["gripper"]), plan,
-                            SimpleNamespace(poses=chosen), rows[0]["noise"], seed, method,
+                            replace(grasps, poses=chosen), rows[0]["noise"], seed, method,
                             samples)
 
 

@@ -109,7 +109,7 @@ def draw(settings, seed: int) -> Perturbation:
 
 NOISE_MODES = ("none", "plan")
 
-_PLAN_SIGMAS = {"gripper_translation_sigma": "sigma_gripper_translation",
+PLAN_SIGMAS = {"gripper_translation_sigma": "sigma_gripper_translation",
                 "gripper_rotation_sigma": "sigma_gripper_rotation",
                 "object_translation_sigma": "sigma_object_translation",
                 "object_rotation_sigma": "sigma_object_rotation",
@@ -148,7 +148,7 @@ def noise_settings(mode: str, robustness: dict | None, mu: float, scale: float |
                             "plan again with 'ppgp plan', or give --noise none and the sigmas")
         factor = 1.0 if scale is None else check_real(
             scale, "--noise-scale", "the factor on the plan's sigmas", 0.0, hint="e.g. 0.25")
-        sigmas = {name: factor * float(robustness[field]) for name, field in _PLAN_SIGMAS.items()}
+        sigmas = {name: factor * float(robustness[field]) for name, field in PLAN_SIGMAS.items()}
         mu = float(robustness["mu"])
     elif scale is not None:
         raise PpgpError(f"--noise-scale {scale!r} scales the plan's noise: give it with "

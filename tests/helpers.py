@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 from click.testing import CliRunner
 
 
@@ -20,3 +22,12 @@ def assert_user_error(result, *fragments: str) -> None:
     assert lines[0].startswith("ppgp: error:"), lines
     for fragment in fragments:
         assert fragment.lower() in lines[0].lower(), (fragment, lines[0])
+
+
+def trial_rows(log) -> list[dict]:
+    """A trial log's rows without ``wall_time`` (seconds measured), in task order (the same
+    trials give the same list whichever executor ran them)."""
+    rows = [json.loads(line) for line in log.read_text().splitlines() if line.strip()]
+    for row in rows:
+        del row["wall_time"]
+    return sorted(rows, key=lambda r: (r["pose_id"], r["grasp_id"], r["repeat"]))

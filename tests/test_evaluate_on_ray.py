@@ -4,24 +4,14 @@ run side by side on pytest-xdist's two workers)."""
 
 from __future__ import annotations
 
-import json
-
 from tests.conftest import REPO
-from tests.helpers import run_cli
+from tests.helpers import run_cli, trial_rows
 
 CAMPAIGN = REPO / "campaigns" / "ci.toml"
 REPORT_FILES = ("table1.csv", "per_part.csv", "coverage_poses.csv", "calibration.csv",
                 "calibration_grasps.csv", "comparators.csv", "summary.md", "calibration.png",
                 "figure6_privacy.png", "figure6_robustness.png", "figure7_flange.png",
                 "figure7_valve_body.png")
-
-
-def _trial_rows(log) -> list[dict]:
-    """A trial log's rows without ``wall_time`` (seconds measured), in task order."""
-    rows = [json.loads(line) for line in log.read_text().splitlines() if line.strip()]
-    for row in rows:
-        del row["wall_time"]
-    return sorted(rows, key=lambda r: (r["pose_id"], r["grasp_id"], r["repeat"]))
 
 
 def test_a_local_ray_of_two_cpus_gives_the_local_bytes(request, local_ray, coacd_cache,
@@ -42,6 +32,6 @@ def test_a_local_ray_of_two_cpus_gives_the_local_bytes(request, local_ray, coacd
     assert local_logs == sorted(p.relative_to(report)
                                 for p in (report / "work").rglob("*.trials.jsonl"))
     for log in local_logs:
-        assert _trial_rows(report / log) == _trial_rows(local / log), log
+        assert trial_rows(report / log) == trial_rows(local / log), log
     assert "2 of 2 parts done" in result.stderr and "trials/s" in result.stderr
     assert "valve_body: calibration set" in result.stderr  # a part's messages, relayed

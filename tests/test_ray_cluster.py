@@ -4,7 +4,6 @@ trials are those of the local executor."""
 
 from __future__ import annotations
 
-import json
 import shutil
 import signal
 import socket
@@ -16,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.helpers import run_cli
+from tests.helpers import run_cli, trial_rows
 
 RAY = Path(sys.executable).with_name("ray")
 
@@ -60,13 +59,6 @@ def ray_head():
         shutil.rmtree(temp, ignore_errors=True)
 
 
-def _rows(path: Path) -> list[dict]:
-    rows = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
-    for row in rows:
-        del row["wall_time"]
-    return sorted(rows, key=lambda r: (r["pose_id"], r["grasp_id"], r["repeat"]))
-
-
 def test_ppgp_on_a_cluster_started_with_ray_start_records_the_local_trials(ray_head, tmp_path,
                                                                           coacd_cache):
     labels, package, grasps = (tmp_path / name for name in
@@ -86,5 +78,5 @@ def test_ppgp_on_a_cluster_started_with_ray_start_records_the_local_trials(ray_h
          "--executor", "ray", "--ray-address", ray_head, "-o", str(tmp_path / "ray.jsonl")],
         capture_output=True, text=True, timeout=300)
     assert on_cluster.returncode == 0, on_cluster.stderr
-    rows = _rows(tmp_path / "ray.jsonl")
-    assert len(rows) >= 4 and rows == _rows(tmp_path / "local.jsonl")
+    rows = trial_rows(tmp_path / "ray.jsonl")
+    assert len(rows) >= 4 and rows == trial_rows(tmp_path / "local.jsonl")

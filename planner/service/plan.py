@@ -377,7 +377,7 @@ def plan_grasps(package: UploadPackage, gripper: ParallelJawGripper, params: Pla
                                backoff=params.backoff, clearance=params.clearance,
                                margin=params.clearance_margin)
     cache = _Robustness(package, candidates, gripper, params, streams, workers, checker)
-    without = []  # (checker, robustness) without the margin, made when a pose needs them
+    without = None  # (checker, robustness) without the margin, made when a pose needs them
     poses = planned_poses(package, params.min_prob, params.keep_fallen)
     total = len(candidates.widths)
     step = (lambda k: progress(k, total)) if progress else (lambda k: None)
@@ -393,9 +393,9 @@ def plan_grasps(package: UploadPackage, gripper: ParallelJawGripper, params: Pla
                 pose, candidates, pose_cache, checker, params, gripper.max_opening, workers,
                 step)
             if margin > 0 and _none_free(counts):  # the margin leaves no way in: waive it
-                if not without:
-                    without.extend(_without_margin(package, candidates, gripper, params,
-                                                   streams, workers, cache))
+                if without is None:
+                    without = _without_margin(package, candidates, gripper, params, streams,
+                                              workers, cache)
                 margin, (pose_checker, pose_cache) = 0.0, without
                 pose_cache.begin_pose(index, pose)
                 chosen, contacts, normals, counts = _plan_pose(
@@ -415,7 +415,7 @@ def plan_grasps(package: UploadPackage, gripper: ParallelJawGripper, params: Pla
                 poses_done(len(records), len(poses))
     finally:
         cache.close()
-        if without and without[1] is not cache:
+        if without is not None and without[1] is not cache:
             without[1].close()
     return {
         "format": FORMAT,

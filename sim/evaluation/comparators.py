@@ -45,6 +45,7 @@ from planner.service.rays import RayScene
 from planner.service.robustness import force_closure, probability_success
 from sim.evaluation.calibration import calibration_report, paired_auc_difference
 from sim.evaluation.calibration_set import REPORT_STREAM, method_code
+from sim.perturbation import PLAN_SIGMAS
 
 EXECUTION_SCORES = ("p_f_exec", "p_s_exec")
 """P_F and P_S at the execution noise (:func:`execution_scores`)."""
@@ -61,12 +62,6 @@ EXECUTION_STREAM = 14
 EXECUTION_SAMPLES = 100
 """Noise samples per grasp of the execution-noise scores (the plan's 25 rank a calibration
 set's few grasps coarsely; 100 cost about 20 ms per grasp)."""
-NOISE_KEYS = {"sigma_gripper_translation": "gripper_translation_sigma",
-              "sigma_gripper_rotation": "gripper_rotation_sigma",
-              "sigma_object_translation": "object_translation_sigma",
-              "sigma_object_rotation": "object_rotation_sigma",
-              "sigma_mu": "mu_sigma", "mu": "mu"}
-"""RobustnessParams field: the trial row's ``noise`` key it is taken from."""
 KEPT = ("auc", "auc_within_part", "spearman")
 """The statistics of each score's report kept in metrics.json (with ``per_part``)."""
 
@@ -138,10 +133,10 @@ def execution_scores(package: UploadPackage, gripper: ParallelJawGripper, plan: 
                      samples: int = EXECUTION_SAMPLES) -> dict[tuple[int, int], dict]:
     """``{(pose_id, grasp_id): {"p_f_exec", "p_s_exec"}}`` of every grasp of ``grasps`` (as
     :func:`grasp_scores`) under the execution noise ``noise`` (a trial row's ``noise``, its
-    sigmas in m and rad, :data:`NOISE_KEYS`): P_F and P_S from the same ``samples`` in-plane
-    samples (module docstring). Floats."""
-    robustness = RobustnessParams(samples=samples,
-                                  **{field: noise[key] for field, key in NOISE_KEYS.items()})
+    sigmas in m and rad, named as :data:`sim.perturbation.PLAN_SIGMAS` maps them, and ``mu``):
+    P_F and P_S from the same ``samples`` in-plane samples (module docstring). Floats."""
+    robustness = RobustnessParams(samples=samples, mu=noise["mu"],
+                                  **{field: noise[name] for name, field in PLAN_SIGMAS.items()})
     scene = RayScene(package.vertices, package.faces)
     scores = {}
     for pose, chosen, stack in _chosen_poses(grasps):
