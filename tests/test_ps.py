@@ -17,6 +17,7 @@ from planner.owner.upload import build_package
 from planner.package import read_package, write_package
 from planner.roles import ROLE_PUBLIC
 from planner.service.collision import CollisionChecker
+from planner.service.params import MARGIN_COST
 from planner.service.plan import BLOCK, PlanParams, _candidates, plan_grasps
 from planner.service.rays import RayScene
 from planner.service.robustness import (
@@ -207,7 +208,7 @@ def test_a_pose_the_margin_blocks_is_planned_without_it_and_says_so(metric, tmp_
     """ariac_gasket with its hole boxed (shared12's label, bbox) lying flat: a 2 mm margin
     blocks every candidate, so those poses are planned without it (``clearance_margin`` 0,
     with grasps); in its other poses the margin is kept and each grasp's sweep clears the
-    masked part by it."""
+    masked part by it. A pose is waived only where its margin test says so."""
     made = run_cli("mask", shared_path("ariac_gasket"), "--units", "m", "--method", "bbox",
                    "--no-stand-check",
                    "--labels", REPO / "campaigns" / "labels" / "ariac_gasket.labels.json",
@@ -227,14 +228,72 @@ def test_a_pose_the_margin_blocks_is_planned_without_it_and_says_so(metric, tmp_
     for pose in document["poses"]:
         assert pose["grasps"], pose["pose_id"]
         T = np.array(pose["T_table_part"])
+        test = pose["margin_test"]
         if pose["clearance_margin"] == 0.0:
             _, _, frames, _ = strict.grasp_frames(candidates.centers, candidates.axes,
                                                   candidates.widths, T)
-            assert not strict.check(frames, candidates.widths, T).free.any()
+            if strict.check(frames, candidates.widths, T).free.any():  # waived for its cost
+                assert test["without"] - test["with"] > MARGIN_COST
+            else:
+                assert test["with"] is None
         else:
+            assert test is None or test["with"] is not None and (
+                test["without"] - test["with"] <= MARGIN_COST)
             assert pose["clearance_margin"] == 0.002
             kept += 1
             widths = np.array([g["width"] for g in pose["grasps"]])
             frames = np.array([g["T_part_gripper"] for g in pose["grasps"]])
             assert strict.check(frames, widths, T).free.all()
     assert kept and kept < len(document["poses"])
+
+
+@pytest.fixture(scope="module")
+def pulley_package(tmp_path_factory):
+    """ariac_pulley with its hub boxed (the catalogue's label, bbox): lying flat, its most
+    robust grasps reach into the 8-15 mm web between rim and hub, 0.8-1.8 mm from the walls."""
+    path = tmp_path_factory.mktemp("pulley") / "pulley.ppgp"
+    made = run_cli("mask", shared_path("ariac_pulley"), "--units", "m", "--method", "bbox",
+                   "--no-stand-check",
+                   "--labels", REPO / "campaigns" / "labels" / "ariac_pulley.labels.json",
+                   "-o", path)
+    assert made.exit_code == 0, made.stderr
+    return path, read_package(path)
+
+
+@pytest.mark.shared_parts
+def test_a_margin_that_costs_the_best_grasps_is_waived_at_every_tau(pulley_package, tmp_path):
+    """The 2 mm margin leaves ariac_pulley's two flat poses only grasps far less robust than
+    those it blocks, so both are planned without it, with their most robust grasps; the test
+    depends on geometry and P_F only, so a plan made directly at tau = 0.5 waives the same poses
+    and holds exactly the grasps of the tau = 0.01 plan above 0.5 (which walked every
+    candidate). A plan with the margin off has the same grasps and no test."""
+    path, package = pulley_package
+    params = PlanParams(n=1000, min_prob=0.1)  # more than either walk accepts
+    document = plan_grasps(package, GRIPPER, params)
+    strict = CollisionChecker(package.vertices, package.faces, GRIPPER,
+                              margin=params.clearance_margin)
+    for pose in document["poses"]:
+        test = pose["margin_test"]
+        assert pose["clearance_margin"] == 0.0
+        assert test["without"] - test["with"] > MARGIN_COST  # 0.60 / 0.44 and 0.68 / 0.40
+        best = pose["grasps"][0]["p_f"]
+        assert best == test["without"] > test["with"] + MARGIN_COST
+        assert pose["counts"]["accepted"] < params.n
+        widths = np.array([g["width"] for g in pose["grasps"]])
+        frames = np.array([g["T_part_gripper"] for g in pose["grasps"]])
+        blocked = ~strict.check(frames, widths, np.array(pose["T_table_part"])).free
+        assert blocked[:5].all()  # the five best grasps do not keep the margin
+    high = plan_grasps(package, GRIPPER, replace(params, tau=0.5))
+    for low_pose, high_pose in zip(document["poses"], high["poses"], strict=True):
+        assert high_pose["clearance_margin"] == 0.0
+        assert high_pose["margin_test"] == low_pose["margin_test"]
+        above = sorted(g["candidate"] for g in low_pose["grasps"] if g["p_f"] > 0.5)
+        assert above and sorted(g["candidate"] for g in high_pose["grasps"]) == above
+    free = plan_grasps(package, GRIPPER, replace(params, clearance_margin=0.0))
+    for pose, free_pose in zip(document["poses"], free["poses"], strict=True):
+        assert free_pose["margin_test"] is None
+        assert [(g["candidate"], g["p_f"]) for g in free_pose["grasps"]] == [
+            (g["candidate"], g["p_f"]) for g in pose["grasps"]]
+    made = run_cli("plan", path, "--n", "100", "--min-prob", "0.1", "-o", tmp_path / "g.json")
+    assert made.exit_code == 0, made.stderr
+    assert "clearance margin lowered the best P_F from 0.60 to 0.44" in made.stderr

@@ -70,7 +70,7 @@ from planner.service.collision import (
     FLAG_NAMES,
     CollisionChecker,
 )
-from planner.service.params import PlanParams, RobustnessParams, planned_poses
+from planner.service.params import MARGIN_COST, PlanParams, RobustnessParams, planned_poses
 from planner.service.rays import RayScene
 from planner.service.robustness import (
     close_jaws,
@@ -252,20 +252,39 @@ def _collisions(pose, candidates: _Candidates, checker: CollisionChecker, block:
     return checker.check(frames, widths, pose.T_table_part)
 
 
+@dataclass
+class _Walk:
+    """One pose's walk of the candidates (:func:`_plan_pose`).
+
+    chosen : (k,) int, the accepted candidates in candidate order; contacts, normals : (k, 2,
+    3) float, their nominal contacts (m) and unit normals; counts : dict (grasps.json counts);
+    accessible : (a,) int, the candidates walked that are collision-free and whose noise-free
+    jaws close on public faces, whatever their metric; blocked : (b,) int, the candidates
+    walked that hit the part (``inside`` or ``mesh_collision``). A walk that accepted fewer
+    than ``n`` grasps went through every candidate, so these then cover them all.
+    """
+
+    chosen: np.ndarray
+    contacts: np.ndarray
+    normals: np.ndarray
+    counts: dict
+    accessible: np.ndarray
+    blocked: np.ndarray
+
+
 def _plan_pose(pose, candidates: _Candidates, cache: _Robustness,
                checker: CollisionChecker, params: PlanParams, max_opening: float,
-               group: int, progress: Callable[[int], None]):
-    """The accepted candidates of one pose, in candidate order: indices (k,), nominal contacts
-    (k, 2, 3) and normals (k, 2, 3), and the pose's counts.
+               group: int, progress: Callable[[int], None]) -> _Walk:
+    """The walk of one pose (:class:`_Walk`): its accepted candidates, in candidate order.
 
     Blocks are taken ``group`` at a time (the workers' robustness runs in parallel over a
     group). Per block the cheap tests come first: the gripper collision tests (table, inside,
-    mesh) on every candidate, then the metric (P_F or P_S) only for the collision-free ones,
-    then the nominal closing.
+    mesh) on every candidate, then the metric (P_F or P_S) and the nominal closing only for
+    the collision-free ones.
     """
     counts = {"evaluated": 0, **{name: 0 for name in FLAG_NAMES}, "robust": 0,
               "not_public": 0, "accepted": 0}
-    accepted, contacts, normals = [], [], []
+    accepted, contacts, normals, accessible, blocked = [], [], [], [], []
     total = len(candidates.widths)
     blocks = math.ceil(total / BLOCK)
     for first in range(0, blocks, group):
@@ -279,34 +298,95 @@ def _plan_pose(pose, candidates: _Candidates, cache: _Robustness,
                 break
             start = block * BLOCK
             rows = start + np.flatnonzero(result.free)
-            robust = cache.score[rows] > params.tau
-            rows = rows[robust]
             closing = close_jaws(cache.scene, candidates.centers[rows], candidates.axes[rows],
                                  max_opening)
             public = _touches_public_only(closing, cache.roles, candidates.axes[rows])
-            ok = np.flatnonzero(public)[: params.n - counts["accepted"]]
+            robust = cache.score[rows] > params.tau
+            ok = np.flatnonzero(robust & public)[: params.n - counts["accepted"]]
             full = counts["accepted"] + len(ok) >= params.n
             last = int(rows[ok[-1]]) + 1 if full and len(ok) else start + len(result.free)
             seen = np.arange(start, start + len(result.free)) < last
             counts["evaluated"] += last - start
             for name in FLAG_NAMES:
                 counts[name] += int((getattr(result, name) & seen).sum())
-            counts["robust"] += int((rows < last).sum())
-            counts["not_public"] += int(((rows < last) & ~public).sum())
+            walked = rows < last
+            counts["robust"] += int((robust & walked).sum())
+            counts["not_public"] += int((robust & walked & ~public).sum())
             counts["accepted"] += len(ok)
             accepted.append(rows[ok])
             contacts.append(closing.contacts[ok])
             normals.append(closing.normals[ok])
+            accessible.append(rows[public & walked])
+            blocked.append(start + np.flatnonzero((result.inside | result.mesh_collision) & seen))
             progress(last - start)
     if not accepted:
-        return (np.zeros(0, dtype=np.int64), np.zeros((0, 2, 3)), np.zeros((0, 2, 3)), counts)
-    return np.concatenate(accepted), np.concatenate(contacts), np.concatenate(normals), counts
+        empty = np.zeros(0, dtype=np.int64)
+        return _Walk(empty, np.zeros((0, 2, 3)), np.zeros((0, 2, 3)), counts, empty, empty)
+    return _Walk(np.concatenate(accepted), np.concatenate(contacts), np.concatenate(normals),
+                 counts, np.concatenate(accessible), np.concatenate(blocked))
 
 
-def _grasp_records(pose, chosen: np.ndarray, contacts: np.ndarray, normals: np.ndarray,
-                   candidates: _Candidates, cache: _Robustness) -> list[dict]:
+def _margin_test(pose, candidates: _Candidates, walk: _Walk, cache: _Robustness,
+                 without: tuple[CollisionChecker, _Robustness], max_opening: float) -> dict:
+    """The best metric a pose's grasps can have with the clearance margin and without it.
+
+    ``walk`` is the pose's walk with the margin, and went through every candidate (it accepted
+    fewer than ``n``); ``cache`` its robustness; ``without`` the checker and robustness without
+    the margin (for ``ps`` already begun on this pose). Only the candidates the margin walk
+    found hitting the part are checked again: the margin grows the boxes against the part only,
+    so every other verdict is the same without it.
+
+    Returns ``{"with": float | None, "without": float | None}``: the highest metric over the
+    candidates that are collision-free and close on public faces (whatever tau), None where
+    there are none.
+    """
+    checker, cache_without = without
+    freed = []
+    for block in np.unique(walk.blocked // BLOCK):
+        rows = walk.blocked[walk.blocked // BLOCK == block]
+        _, _, frames, _ = checker.grasp_frames(candidates.centers[rows], candidates.axes[rows],
+                                               candidates.widths[rows], pose.T_table_part)
+        freed.append(rows[checker.check(frames, candidates.widths[rows], pose.T_table_part).free])
+    freed = np.concatenate(freed) if freed else np.zeros(0, dtype=np.int64)
+    closing = close_jaws(cache.scene, candidates.centers[freed], candidates.axes[freed],
+                         max_opening)
+    freed = freed[_touches_public_only(closing, cache.roles, candidates.axes[freed])]
+    rows = np.concatenate([walk.accessible, freed])
+    cache_without.compute(_block_masks(rows, len(candidates.widths)))
+
+    def best(scores: np.ndarray) -> float | None:
+        return float(scores.max()) if len(scores) else None
+
+    return {"with": best(cache.score[walk.accessible]),
+            "without": best(cache_without.score[rows])}
+
+
+def _block_masks(rows: np.ndarray, total: int) -> dict[int, np.ndarray]:
+    """Candidate indices ``rows`` (r,) as :meth:`_Robustness.compute` takes them: block ->
+    bool mask over the block's candidates (``total`` candidates in all)."""
+    masks = {}
+    for block in np.unique(rows // BLOCK):
+        mask = np.zeros(min(BLOCK, total - block * BLOCK), dtype=bool)
+        mask[rows[rows // BLOCK == block] - block * BLOCK] = True
+        masks[int(block)] = mask
+    return masks
+
+
+def _waives(test: dict, counts: dict) -> bool:
+    """Whether a pose is planned without the clearance margin: the margin blocks every
+    candidate, or it costs the pose's best grasp more than :data:`MARGIN_COST` of the metric
+    (``test`` from :func:`_margin_test`)."""
+    if _none_free(counts):
+        return True
+    if test["without"] is None:
+        return False
+    return test["with"] is None or test["without"] - test["with"] > MARGIN_COST
+
+
+def _grasp_records(pose, walk: _Walk, candidates: _Candidates, cache: _Robustness) -> list[dict]:
     """The pose's grasps ranked by the metric (ties: candidate order), with ``p_f`` and
     ``p_s`` (None when the metric is P_F: P_S is then not computed)."""
+    chosen, contacts, normals = walk.chosen, walk.contacts, walk.normals
     order = np.argsort(-cache.score[chosen], kind="stable")
     index = chosen[order]
     centers, axes, widths = candidates.centers[index], candidates.axes[index], candidates.widths[index]
@@ -334,8 +414,7 @@ def _grasp_records(pose, chosen: np.ndarray, contacts: np.ndarray, normals: np.n
 
 def _none_free(counts: dict) -> bool:
     """Whether a pose's walk found every candidate blocked (a rejection flag on each: the
-    walk then went through all of them, as it stops only at ``n`` accepted grasps). Robustness
-    plays no part, so the margin is waived for the same poses at every tau."""
+    walk then went through all of them, as it stops only at ``n`` accepted grasps)."""
     return 0 < counts["evaluated"] == sum(counts[name] for name in FLAG_NAMES)
 
 
@@ -387,27 +466,30 @@ def plan_grasps(package: UploadPackage, gripper: ParallelJawGripper, params: Pla
     try:
         for index, pose in poses:
             start = time.perf_counter()
-            margin, pose_checker, pose_cache = params.clearance_margin, checker, cache
+            margin, pose_cache = params.clearance_margin, cache
             pose_cache.begin_pose(index, pose)
-            chosen, contacts, normals, counts = _plan_pose(
-                pose, candidates, pose_cache, checker, params, gripper.max_opening, workers,
-                step)
-            if margin > 0 and _none_free(counts):  # the margin leaves no way in: waive it
+            walk = _plan_pose(pose, candidates, pose_cache, checker, params, gripper.max_opening,
+                              workers, step)
+            test = None
+            if margin > 0 and walk.counts["accepted"] < params.n:  # every candidate walked
                 if without is None:
                     without = _without_margin(package, candidates, gripper, params, streams,
                                               workers, cache)
-                margin, (pose_checker, pose_cache) = 0.0, without
-                pose_cache.begin_pose(index, pose)
-                chosen, contacts, normals, counts = _plan_pose(  # not counted again in progress
-                    pose, candidates, pose_cache, pose_checker, params, gripper.max_opening,
-                    workers, lambda k: None)
-            grasps = _grasp_records(pose, chosen, contacts, normals, candidates, pose_cache)
+                without[1].begin_pose(index, pose)
+                test = _margin_test(pose, candidates, walk, cache, without, gripper.max_opening)
+                if _waives(test, walk.counts):
+                    margin, pose_cache = 0.0, without[1]
+                    walk = _plan_pose(  # not counted again in the progress
+                        pose, candidates, pose_cache, without[0], params, gripper.max_opening,
+                        workers, lambda k: None)
+            grasps = _grasp_records(pose, walk, candidates, pose_cache)
             records.append({
                 "pose_id": pose.id,
                 "probability": pose.probability,
                 "T_table_part": pose.T_table_part,
                 "clearance_margin": margin,
-                "counts": counts,
+                "margin_test": test,
+                "counts": walk.counts,
                 "seconds": round(time.perf_counter() - start, 3) if timing else None,
                 "grasps": grasps,
             })

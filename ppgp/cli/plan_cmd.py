@@ -155,14 +155,20 @@ def _report(document: dict, output) -> None:
             f"from {k['evaluated']} candidates ({k['table_collision']} hit the table, "
             f"{k['mesh_collision'] + k['inside']} the part; of the rest {k['robust']} have "
             f"{'P_F' if metric == 'pf' else 'P_S'} > {tau} and {k['not_public']} of those close "
-            "on mask surface)" + _waived(pose, document["parameters"]["clearance_margin"]))
+            "on mask surface)" + _waived(pose, document["parameters"]["clearance_margin"],
+                                          metric))
     say(f"-> {output}")
 
 
-def _waived(pose: dict, margin: float) -> str:
+def _waived(pose: dict, margin: float, metric: str) -> str:
     """The note of a pose planned without the plan's clearance margin (it blocked every
-    candidate there), else nothing."""
+    candidate there, or cost the best grasp more than MARGIN_COST), else nothing."""
     if pose["clearance_margin"] == margin:
         return ""
-    return (f"; the {margin * 1000:g} mm clearance margin blocked every candidate, so this "
-            "pose keeps none")
+    test = pose["margin_test"]
+    if test["with"] is None:
+        why = "left no grasp"
+    else:
+        name = "P_F" if metric == "pf" else "P_S"
+        why = f"lowered the best {name} from {test['without']:.2f} to {test['with']:.2f}"
+    return f"; the {margin * 1000:g} mm clearance margin {why}, so this pose is planned without it"
