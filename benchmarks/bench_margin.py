@@ -4,7 +4,10 @@ Run by hand: ``OMP_NUM_THREADS=1 python benchmarks/bench_margin.py [--margins 0 
 [--n 1000] [--campaign campaigns/shared12.toml]``. For each part of the campaign, with its
 first label, it masks the part with bbox and hull and plans the most probable stable pose at
 each margin (franka_hand, the planner's defaults otherwise), printing the grasps returned per
-method and margin: a pose that keeps fewer than ``n`` lost candidates to the margin.
+method and margin: a pose that keeps fewer than ``n`` lost candidates to the margin. Where the
+planner tested what the margin costs the pose (its walk with the margin went through every
+candidate), the best P_F with and without it follows in brackets, and ``waived`` where the pose
+was planned without it (grasps.json ``margin_test``, docs/method.md).
 """
 
 from __future__ import annotations
@@ -45,9 +48,19 @@ def main() -> None:
                 params = PlanParams(n=args.n, clearance_margin=margin, min_prob=top * 0.999)
                 document = plan_grasps(package, gripper, params)
                 pose = max(document["poses"], key=lambda q: q["probability"])
-                kept.append(str(len(pose["grasps"])))
+                kept.append(_kept(pose, margin))
             counts.append(" / ".join(kept))
         print(f"{entry.name} | " + " | ".join(counts), flush=True)
+
+
+def _kept(pose: dict, margin: float) -> str:
+    """The grasps a pose returned, with its margin test (best P_F with / without) if any."""
+    text = str(len(pose["grasps"]))
+    test = pose["margin_test"]
+    if test is not None:
+        best = [("-" if v is None else f"{v:.2f}") for v in (test["with"], test["without"])]
+        text += f" ({best[0]} / {best[1]}{', waived' if pose['clearance_margin'] != margin else ''})"
+    return text
 
 
 if __name__ == "__main__":

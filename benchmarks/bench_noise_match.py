@@ -5,17 +5,19 @@ Run by hand on a finished ``ppgp evaluate CAMPAIGN --sensitivity -o RUN``:
     OMP_NUM_THREADS=1 python benchmarks/bench_noise_match.py RUN [--samples 100]
 
 ``ppgp evaluate`` now scores P_F and P_S at the execution noise itself (comparators
-``p_f_exec``, ``p_s_exec``: :func:`sim.evaluation.comparators.execution_scores`); this rescoring
-is for a run made before that, or at another ``--samples``. It asks what a planner told the
+``p_f_exec``, ``p_s_exec``, ``e_s_exec``: :func:`sim.evaluation.comparators.execution_scores`);
+this rescoring is for a run made before that, or at another ``--samples``. It asks what a planner told the
 execution noise would predict: for every calibration grasp of
 every part and method (``RUN/work/<part>/tau0.<method>.grasps.json``, on the package
-``<method>.ppgp`` the planner saw), P_F and P_S from the same ``--samples`` in-plane noise
+``<method>.ppgp`` the planner saw), P_F, P_S and the robust epsilon E_S from the same
+``--samples`` in-plane noise
 samples (:func:`sim.evaluation.comparators.execution_scores`) with the sigmas and friction
 the trials ran with (each trial row's ``noise``), once per execution: the calibration trials
 (``<method>.calibration.trials.jsonl``) and each sensitivity point's
 (``sensitivity/<method>.<point>.trials.jsonl``). Per execution it prints the trial-level AUC,
-pooled and within part, of the plan's own P_F, of P_F and P_S at the execution noise, and the
-paired gain of P_S over P_F at that noise, with the cluster-bootstrap intervals of
+pooled and within part, of the plan's own P_F, of P_F, P_S and E_S at the execution noise,
+and the paired gains of P_S over P_F and of E_S over P_S at that noise, with the
+cluster-bootstrap intervals of
 :func:`sim.evaluation.calibration.calibration_report` (1,000 resamples, 95 %).
 """
 
@@ -41,8 +43,9 @@ def _rows(path: Path) -> list[dict]:
 
 
 def _scores(folder: Path, method: str, rows: list[dict], samples: int, seed: int) -> dict:
-    """{(pose_id, grasp_id): {"p_f_exec", "p_s_exec"}} at the noise of ``rows`` (one execution,
-    one noise): :func:`sim.evaluation.comparators.execution_scores`, as ``ppgp evaluate``."""
+    """{(pose_id, grasp_id): {"p_f_exec", "p_s_exec", "e_s_exec"}} at the noise of ``rows``
+    (one execution, one noise): :func:`sim.evaluation.comparators.execution_scores`, as
+    ``ppgp evaluate``."""
     path = folder / f"tau0.{method}.grasps.json"
     plan, grasps = json.loads(path.read_text()), read_grasps(path)
     wanted = defaultdict(set)
@@ -82,10 +85,10 @@ def main() -> None:
                 scores = _scores(folder, method, rows, args.samples, args.seed)
                 for r in rows:
                     score = scores[(r["pose_id"], r["grasp_id"])]
-                    p_f, p_s = score["p_f_exec"], score["p_s_exec"]
                     executions[name].append({"part": folder.name, "method": method,
                                              "grasp": f"{method}/{r['pose_id']}/{r['grasp_id']}",
-                                             "plan_p_f": r["p_f"], "p_f": p_f, "p_s": p_s,
+                                             "plan_p_f": r["p_f"], "p_f": score["p_f_exec"],
+                                             "p_s": score["p_s_exec"], "e_s": score["e_s_exec"],
                                              "success": r["outcome"] == "success"})
         print(f"scored {folder.name}", flush=True)
     for name, rows in executions.items():
@@ -97,16 +100,18 @@ def main() -> None:
             return np.random.default_rng([args.seed, 17])
 
         print(f"\n{name}: {len(rows)} trials, lift rate {outcome.mean():.3f}")
-        for key in ("plan_p_f", "p_f", "p_s"):
+        for key in ("plan_p_f", "p_f", "p_s", "e_s"):
             values = np.array([r[key] for r in rows])
-            report = calibration_report(values, outcome, part, grasp, rng())
+            report = calibration_report(values, outcome, part, grasp, rng(),
+                                        probability=key != "e_s")
             print(f"  {key:9s} AUC {_auc(report, 'auc')}, within part "
                   f"{_auc(report, 'auc_within_part')}")
-        gain = paired_auc_difference(np.array([r["p_f"] for r in rows]),
-                                     np.array([r["p_s"] for r in rows]), outcome, part, grasp,
-                                     rng())
-        print(f"  P_S - P_F at this noise: AUC {_auc(gain, 'auc')}, within part "
-              f"{_auc(gain, 'auc_within_part')}")
+        for base, key in (("p_f", "p_s"), ("p_s", "e_s")):
+            gain = paired_auc_difference(np.array([r[base] for r in rows]),
+                                         np.array([r[key] for r in rows]), outcome, part, grasp,
+                                         rng())
+            print(f"  {key} - {base} at this noise: AUC {_auc(gain, 'auc')}, within part "
+                  f"{_auc(gain, 'auc_within_part')}")
 
 
 if __name__ == "__main__":

@@ -13,6 +13,7 @@ from planner.owner.part import load_part
 from planner.owner.stable_poses import part_stable_poses
 from planner.owner.upload import build_package
 from planner.service.plan import PlanParams, plan_grasps
+from planner.service.quality import characteristic_length, ferrari_canny
 from planner.service.robustness import RobustnessParams, force_closure
 from sim.evaluation.calibration import calibration_report, paired_auc_difference, roc_auc
 from sim.evaluation.comparators import (
@@ -36,7 +37,8 @@ QUIET = RobustnessParams(sigma_object_translation=0.0, sigma_object_rotation=0.0
 def _rows(seed: int = 0, grasps: int = 30, repeats: int = 4) -> list[dict]:
     """Trials of two parts and two methods: each grasp a true success probability q; P_S is
     q (a perfect ranking), P_F a noisy copy, force closure 1, epsilon reversed; at the
-    execution noise P_S a less noisy copy and P_F a constant."""
+    execution noise P_S a less noisy copy, E_S that copy scaled (the same ranking) and P_F a
+    constant."""
     rng = np.random.default_rng(seed)
     rows = []
     for part in ("a", "b"):
@@ -50,7 +52,8 @@ def _rows(seed: int = 0, grasps: int = 30, repeats: int = 4) -> list[dict]:
                                  "repeat": repeat,
                                  "outcome": "success" if rng.uniform() < q else "dropped_in_lift",
                                  "p_f": p_f, "p_s": q, "force_closure": 1.0, "epsilon": 1 - q,
-                                 "p_f_exec": 0.5, "p_s_exec": p_s_exec})
+                                 "p_f_exec": 0.5, "p_s_exec": p_s_exec,
+                                 "e_s_exec": 0.02 * p_s_exec})
     return rows
 
 
@@ -80,6 +83,9 @@ def test_comparators_score_every_metric_on_the_same_trials():
     executed = pooled["ps_minus_pf_exec"]
     assert executed["auc"]["value"] == pytest.approx(scores["p_s_exec"]["auc"]["value"] - 0.5)
     assert executed["auc"]["lo"] > 0
+    same = pooled["es_minus_ps_exec"]  # a scaled copy ranks the same on every resample
+    assert same["auc"] == {"value": 0.0, "lo": 0.0, "hi": 0.0}
+    assert scores["e_s_exec"]["auc"]["value"] == scores["p_s_exec"]["auc"]["value"]
     assert set(metrics["methods"]) == {"unmasked", "hull"}
     assert metrics == comparator_metrics(rows, ["unmasked", "hull"], seed=0)  # same seed
 
@@ -172,15 +178,23 @@ def _noise(scale: float) -> dict:
 
 def test_execution_scores_follow_the_trials_noise(bracket):
     """At zero execution noise P_F and P_S at the execution noise are the nominal checks (1
-    for every planned grasp); at the plan's noise they fall, P_S never above P_F; the same
-    seed gives the same numbers."""
+    for every planned grasp) and E_S the planned contacts' epsilon; at the plan's noise they
+    fall, P_S never above P_F, E_S 0 where P_S is; the same seed gives the same numbers."""
     document = _plan(bracket)
     grasps = read_grasps(document)
     quiet = execution_scores(bracket, GRIPPER, document, grasps, _noise(0.0), 0, "delete")
-    assert quiet and all(s == {"p_f_exec": 1.0, "p_s_exec": 1.0} for s in quiet.values())
+    assert quiet and all(s["p_f_exec"] == s["p_s_exec"] == 1.0 for s in quiet.values())
+    length = characteristic_length(bracket.vertices)
+    for pose in document["poses"]:
+        for g in pose["grasps"]:
+            nominal = ferrari_canny(np.array([g["contacts"]]), np.array([g["normals"]]),
+                                    RobustnessParams().mu, length)[0]
+            assert quiet[(pose["pose_id"], g["id"])]["e_s_exec"] == pytest.approx(nominal,
+                                                                                 rel=1e-6)
     noisy = execution_scores(bracket, GRIPPER, document, grasps, _noise(1.0), 0, "delete")
     assert set(noisy) == set(quiet)
     assert all(s["p_s_exec"] <= s["p_f_exec"] for s in noisy.values())
+    assert all(s["e_s_exec"] == 0.0 for s in noisy.values() if s["p_s_exec"] == 0.0)
     assert np.mean([s["p_s_exec"] for s in noisy.values()]) < 0.95
     assert noisy == execution_scores(bracket, GRIPPER, document, grasps, _noise(1.0), 0, "delete")
 

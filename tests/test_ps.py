@@ -19,6 +19,7 @@ from planner.roles import ROLE_PUBLIC
 from planner.service.collision import CollisionChecker
 from planner.service.params import MARGIN_COST
 from planner.service.plan import BLOCK, PlanParams, _candidates, plan_grasps
+from planner.service.quality import characteristic_length, ferrari_canny
 from planner.service.rays import RayScene
 from planner.service.robustness import (
     RobustnessParams,
@@ -144,6 +145,43 @@ def test_zero_noise_p_s_is_the_nominal_check(bracket):
     assert set(np.unique(p_s)) == {0.0, 1.0}
     np.testing.assert_array_equal(p_s, (free & closed).astype(float))
     np.testing.assert_array_equal(p_f, closed.astype(float))
+
+
+def test_zero_noise_robust_epsilon_is_the_nominal_epsilon(bracket):
+    """With every sigma 0 each sample is the nominal grasp: E_S is the Ferrari-Canny epsilon of
+    the nominal contacts where the nominal check passes, and 0 where it fails; asking for it
+    draws the same samples (P_F and P_S unchanged)."""
+    package, centers, axes, widths = bracket
+    p_f, p_s, (scene, checker, pose) = _bracket_ps(bracket, QUIET, 0)
+    length = characteristic_length(package.vertices)
+    q_f, q_s, e_s = probability_success(scene, package.roles, checker, centers, axes, widths,
+                                        pose, QUIET, np.random.default_rng(0), length=length)
+    np.testing.assert_array_equal(q_f, p_f)
+    np.testing.assert_array_equal(q_s, p_s)
+    closing = close_jaws(scene, centers, axes, GRIPPER.max_opening)
+    nominal = ferrari_canny(closing.contacts, closing.normals, QUIET.mu, length)
+    assert (p_s == 1.0).sum() > 50 and nominal[p_s == 1.0].min() > 0
+    np.testing.assert_allclose(e_s[p_s == 1.0], nominal[p_s == 1.0], rtol=1e-6, atol=1e-9)
+    assert np.all(e_s[p_s == 0.0] == 0.0)
+
+
+def test_a_wall_beside_the_finger_lowers_robust_epsilon_with_p_s():
+    """The wall outside the jaws' travel leaves force closure alone and takes away the samples
+    whose finger hits it: E_S falls with P_S, and a sample that fails scores 0."""
+    params = RobustnessParams(samples=400, sigma_object_translation=0.002,
+                              sigma_gripper_translation=0.002, sigma_object_rotation=0.02,
+                              sigma_gripper_rotation=0.02)
+    scores = {}
+    for name, (mesh, scene, roles) in (("wall", _block(wall_gap=0.001)), ("open", _block())):
+        checker = CollisionChecker(mesh.vertices, mesh.faces, GRIPPER)
+        scores[name] = probability_success(scene, roles, checker, CENTER, AXIS, WIDTH, UPRIGHT,
+                                           params, np.random.default_rng(0),
+                                           length=characteristic_length(mesh.vertices))
+    (f_wall, s_wall, e_wall), (f_open, s_open, e_open) = scores["wall"], scores["open"]
+    assert f_wall[0] == f_open[0] == 1.0 and s_wall[0] < s_open[0] - 0.3
+    # the same force-closure samples, fewer of them free: E_S per free sample is about the same
+    assert e_wall[0] < e_open[0] * (s_wall[0] / s_open[0]) * 1.2
+    assert e_wall[0] > 0 and e_open[0] > 0
 
 
 def test_p_s_never_exceeds_p_f_and_only_subsets_are_evaluated(bracket):

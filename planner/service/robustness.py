@@ -61,6 +61,11 @@ boxes above the table and, grown by the clearance margin, free of the masked mes
 collision test runs only on the samples in force closure. :func:`probability_success` returns
 both fractions of the same samples, so ``p_s <= p_f`` for every grasp by construction; with
 every sigma 0 each sample is the nominal grasp exactly, so P_S is 1 or 0, the nominal check.
+Given a characteristic length, :func:`probability_success` also returns the robust epsilon
+E_S of the same samples: the mean over the samples of the Ferrari-Canny epsilon
+(:mod:`planner.service.quality`) at each successful sample's own contacts, normals and
+friction ``mu'``, with 0 for a sample that fails (Dex-Net 2.0's robust Ferrari-Canny, with
+P_S's approach test); with every sigma 0 it is the nominal grasp's epsilon, or 0.
 This P_F (in-plane object noise) differs from :func:`probability_force_closure` (the paper's
 isotropic object noise, independent of the pose); a plan records which one it used
 (``parameters.robustness.object_noise``).
@@ -84,6 +89,7 @@ import numpy as np
 from planner.errors import PpgpError
 from planner.roles import ROLE_PUBLIC
 from planner.service.params import BATCH_COLUMNS, RobustnessParams
+from planner.service.quality import ferrari_canny
 from planner.service.rays import RayScene
 
 NOISE_PER_SAMPLE = 10  # xi_o (3), xi_g (3), combined translation (3), friction (1)
@@ -294,8 +300,10 @@ def probability_force_closure(scene: RayScene, roles: np.ndarray, centers: np.nd
 def probability_success(scene: RayScene, roles: np.ndarray, checker, centers: np.ndarray,
                         axes: np.ndarray, widths: np.ndarray, T_table_part: np.ndarray,
                         params: RobustnessParams, rng: np.random.Generator,
-                        only: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """P_F and P_S of each grasp in one stable pose, from the same in-plane noise samples.
+                        only: np.ndarray | None = None,
+                        length: float | None = None) -> tuple[np.ndarray, ...]:
+    """P_F and P_S of each grasp in one stable pose, from the same in-plane noise samples
+    (and, given ``length``, the robust epsilon E_S of the same samples).
 
     scene : RayScene of the masked mesh; roles : (F,) uint8 face roles (``planner.roles``)
     checker : :class:`planner.service.collision.CollisionChecker` of the same masked mesh (its
@@ -309,9 +317,13 @@ def probability_success(scene: RayScene, roles: np.ndarray, checker, centers: np
     params : RobustnessParams; rng : numpy Generator, advanced by 10 * samples * n float64
         standard normals, grasp-major (grasp i gets the same numbers whatever ``only`` is)
     only : optional (n,) bool, evaluate only these grasps (the others get NaN)
+    length : optional float > 0, the characteristic length L (m) of the epsilon's torques
+        (:func:`planner.service.quality.characteristic_length`); the samples drawn are the same
+        with it or without
     returns p_f, p_s : (n,) float64 in [0, 1], the fractions of ``params.samples`` samples in
         force closure, and in force closure with a collision-free gripper (module docstring,
-        "Collision-aware robustness P_S"); ``p_s <= p_f``
+        "Collision-aware robustness P_S"); ``p_s <= p_f``; with ``length`` also e_s : (n,)
+        float64 >= 0, the robust epsilon (module docstring)
     """
     max_opening = checker.gripper.max_opening
     given_axes = np.asarray(axes, dtype=np.float64).reshape(-1, 3)
@@ -333,7 +345,7 @@ def probability_success(scene: RayScene, roles: np.ndarray, checker, centers: np
     table_x, table_y, up = (T_table_part[i, :3, None] for i in range(3))
     sigma_o, sigma_g = params.sigma_object_rotation, params.sigma_gripper_rotation
     sigma_ot, sigma_gt = params.sigma_object_translation, params.sigma_gripper_translation
-    p_f, p_s = np.full(len(centers), np.nan), np.full(len(centers), np.nan)
+    p_f, p_s, e_s = (np.full(len(centers), np.nan) for _ in range(3))
     for start in range(0, len(centers), batch):
         stop = min(start + batch, len(centers))
         z = rng.standard_normal((stop - start, NOISE_PER_SAMPLE, s))
@@ -361,4 +373,23 @@ def probability_success(scene: RayScene, roles: np.ndarray, checker, centers: np
         success[tried] = checker.check(T, np.repeat(widths[rows], s)[tried], T_table_part).free
         p_f[rows] = closed.reshape(-1, s).sum(axis=1) / s
         p_s[rows] = success.reshape(-1, s).sum(axis=1) / s
-    return p_f, p_s
+        if length is not None:
+            good = np.flatnonzero(success)
+            epsilon = np.zeros(len(success))
+            epsilon[good] = _sample_epsilon(scene, c[:, good], y[:, good], mu[good],
+                                            max_opening, length)
+            e_s[rows] = epsilon.reshape(-1, s).sum(axis=1) / s
+    return (p_f, p_s) if length is None else (p_f, p_s, e_s)
+
+
+def _sample_epsilon(scene: RayScene, x: np.ndarray, u: np.ndarray, mu: np.ndarray,
+                    max_opening: float, length: float) -> np.ndarray:
+    """(m,) the Ferrari-Canny epsilon of samples that close in force closure: the jaws closed
+    again along ``u`` (3, m) from ``x`` (3, m) (metres, part frame) for their contacts and
+    outward normals, at the samples' friction ``mu`` (m,); ``length`` L (m)."""
+    contacts, normals = [], []
+    for side in (-1.0, 1.0):
+        _, n, a, q = _jaw(scene, x, u, side, max_opening)
+        contacts.append((x + q / a * u).T)
+        normals.append(n.T)
+    return ferrari_canny(np.stack(contacts, axis=1), np.stack(normals, axis=1), mu, length)

@@ -106,7 +106,7 @@ def calibration_metrics(rows, methods, seed: int, bins: int) -> dict:
 
 
 RATE_FIELDS = ("grasp", "method", "part", "pose", "p_f", "p_s", "force_closure", "epsilon",
-               "p_f_exec", "p_s_exec", "trials", "successes", "rate", "lo", "hi")
+               "p_f_exec", "p_s_exec", "e_s_exec", "trials", "successes", "rate", "lo", "hi")
 
 
 def grasp_rate_rows(rows) -> list[list]:
@@ -126,6 +126,6 @@ def grasp_rate_rows(rows) -> list[list]:
             scores = first[(g["pose_id"], g["grasp_id"])]
             out.append([g["grasp_id"], method, part, g["pose_id"], g["p_f"], scores["p_s"],
                         scores["force_closure"], scores["epsilon"], scores["p_f_exec"],
-                        scores["p_s_exec"], g["trials"],
+                        scores["p_s_exec"], scores["e_s_exec"], g["trials"],
                         g["successes"], g["rate"], g["low"], g["high"]])
     return out

@@ -17,8 +17,10 @@ method's tau = 0 plan and its upload package (what the planner saw, never the tr
   seeded by (run seed, :data:`SCORE_STREAM`, pose, method): the same inputs give the same
   numbers);
 
-and :func:`execution_scores` the two of :data:`EXECUTION_SCORES`, what a planner told the
-execution noise would predict: ``p_f_exec`` and ``p_s_exec``, P_F and P_S from the same
+and :func:`execution_scores` the three of :data:`EXECUTION_SCORES`, what a planner told the
+execution noise would predict: ``p_f_exec``, ``p_s_exec`` and ``e_s_exec``, P_F, P_S and the
+robust epsilon E_S (the mean Ferrari-Canny epsilon of the samples that P_S counts, 0 for the
+others; :func:`planner.service.robustness.probability_success`) from the same
 :data:`EXECUTION_SAMPLES` in-plane noise samples with the sigmas and friction the trials ran
 with (the trial rows' ``noise``), on the same package, gripper and clearance margin, seeded by
 (run seed, :data:`EXECUTION_STREAM`, pose, method).
@@ -27,7 +29,8 @@ with (the trial rows' ``noise``), on the same package, gripper and clearance mar
 ``calibration.comparators``): per score the AUC pooled, within part and per part, with the
 cluster-bootstrap intervals of :func:`sim.evaluation.calibration.calibration_report` (the
 ceiling only for the probabilities, Spearman for all), and the paired AUC gains of P_S over
-P_F (:data:`GAINS`: at the plan's noise and at the execution's). Every score of a group is reported from a generator in the same state (the one
+P_F (:data:`GAINS`: at the plan's noise and at the execution's) and of E_S over P_S at the
+execution's. Every score of a group is reported from a generator in the same state (the one
 the P_F report of :func:`sim.evaluation.calibration_set.calibration_metrics` uses), so all of
 them, and the paired gain, are computed on the same resamples.
 """
@@ -47,13 +50,14 @@ from sim.evaluation.calibration import calibration_report, paired_auc_difference
 from sim.evaluation.calibration_set import REPORT_STREAM, method_code
 from sim.perturbation import PLAN_SIGMAS
 
-EXECUTION_SCORES = ("p_f_exec", "p_s_exec")
-"""P_F and P_S at the execution noise (:func:`execution_scores`)."""
+EXECUTION_SCORES = ("p_f_exec", "p_s_exec", "e_s_exec")
+"""P_F, P_S and the robust epsilon E_S at the execution noise (:func:`execution_scores`)."""
 SCORES = ("force_closure", "epsilon", "p_f", "p_s", *EXECUTION_SCORES)
 """The scores compared, in report order."""
-PROBABILITIES = ("p_f", "p_s", *EXECUTION_SCORES)
+PROBABILITIES = ("p_f", "p_s", "p_f_exec", "p_s_exec")
 """The scores that are probabilities of success: only they get Brier scores and ceilings."""
-GAINS = {"ps_minus_pf": ("p_f", "p_s"), "ps_minus_pf_exec": EXECUTION_SCORES}
+GAINS = {"ps_minus_pf": ("p_f", "p_s"), "ps_minus_pf_exec": ("p_f_exec", "p_s_exec"),
+         "es_minus_ps_exec": ("p_s_exec", "e_s_exec")}
 """The paired AUC gains reported: name -> (the score subtracted, the score)."""
 SCORE_STREAM = 13
 """Mixed into the seed of the P_S computed for a calibration set of a P_F plan."""
@@ -98,7 +102,8 @@ def grasp_scores(package: UploadPackage, gripper: ParallelJawGripper, plan: dict
         epsilon = ferrari_canny(contacts, normals, robustness.mu, length)
         if computed:
             rng = np.random.default_rng([seed, SCORE_STREAM, pose["pose_id"], method_code(method)])
-            _, p_s = _sampled(scene, package, gripper, parameters, pose, stack, robustness, rng)
+            _, p_s = _sampled(scene, package, gripper, parameters, pose, stack, robustness,
+                              rng)
         else:
             p_s = stack("p_s")
         for k, g in enumerate(chosen):
@@ -120,33 +125,38 @@ def _chosen_poses(grasps):
 
 def _sampled(scene: RayScene, package: UploadPackage, gripper: ParallelJawGripper,
              parameters: dict, pose: dict, stack, robustness: RobustnessParams,
-             rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+             rng: np.random.Generator, length: float | None = None) -> tuple[np.ndarray, ...]:
     """(p_f, p_s), each (k,), of a pose's grasps (``stack`` of :func:`_chosen_poses`) from the
-    same ``robustness`` samples, with the collision checker the plan used for the pose."""
+    same ``robustness`` samples, with the collision checker the plan used for the pose; and
+    with ``length`` (m) their robust epsilon E_S (k,) too."""
     checker = plan_checker(package, gripper, parameters, pose)
     return probability_success(scene, package.roles, checker, stack("center"), stack("axis"),
-                               stack("width"), pose["T_table_part"], robustness, rng)
+                               stack("width"), pose["T_table_part"], robustness, rng,
+                               length=length)
 
 
 def execution_scores(package: UploadPackage, gripper: ParallelJawGripper, plan: dict, grasps,
                      noise: dict, seed: int, method: str,
                      samples: int = EXECUTION_SAMPLES) -> dict[tuple[int, int], dict]:
-    """``{(pose_id, grasp_id): {"p_f_exec", "p_s_exec"}}`` of every grasp of ``grasps`` (as
-    :func:`grasp_scores`) under the execution noise ``noise`` (a trial row's ``noise``, its
-    sigmas in m and rad, named as :data:`sim.perturbation.PLAN_SIGMAS` maps them, and ``mu``):
-    P_F and P_S from the same ``samples`` in-plane samples (module docstring). Floats."""
+    """``{(pose_id, grasp_id): {"p_f_exec", "p_s_exec", "e_s_exec"}}`` of every grasp of
+    ``grasps`` (as :func:`grasp_scores`) under the execution noise ``noise`` (a trial row's
+    ``noise``, its sigmas in m and rad, named as :data:`sim.perturbation.PLAN_SIGMAS` maps
+    them, and ``mu``): P_F, P_S and E_S from the same ``samples`` in-plane samples (module
+    docstring). Floats."""
     robustness = RobustnessParams(samples=samples, mu=noise["mu"],
                                   **{field: noise[name] for name, field in PLAN_SIGMAS.items()})
     scene = RayScene(package.vertices, package.faces)
+    length = characteristic_length(package.vertices)
     scores = {}
     for pose, chosen, stack in _chosen_poses(grasps):
         rng = np.random.default_rng([seed, EXECUTION_STREAM, pose["pose_id"],
                                      method_code(method)])
-        p_f, p_s = _sampled(scene, package, gripper, plan["parameters"], pose, stack, robustness,
-                            rng)
+        p_f, p_s, e_s = _sampled(scene, package, gripper, plan["parameters"], pose, stack,
+                                 robustness, rng, length)
         for k, g in enumerate(chosen):
             scores[(pose["pose_id"], g["id"])] = {"p_f_exec": float(p_f[k]),
-                                                  "p_s_exec": float(p_s[k])}
+                                                  "p_s_exec": float(p_s[k]),
+                                                  "e_s_exec": float(e_s[k])}
     return scores
 
 
@@ -178,11 +188,12 @@ def _group(rows, seed: int, stream: int) -> dict:
 def comparator_metrics(rows, methods, seed: int) -> dict:
     """metrics.json ``calibration.comparators``: ``{"scores": SCORES, "pooled": group,
     "methods": {method: group}}`` over the calibration trials ``rows`` (each with the keys of
-    :func:`sim.evaluation.calibration_set.calibration_metrics` and the six :data:`SCORES`;
+    :func:`sim.evaluation.calibration_set.calibration_metrics` and the seven :data:`SCORES`;
     ``sim_error`` trials left out). A group is ``{"trials", "successes", "scores": {name:
     {"auc", "auc_within_part", "spearman": {"value", "lo", "hi"[, "ceiling"]}, "per_part":
     [{"part", "auc"}]}}, "ps_minus_pf": paired_auc_difference(p_f, p_s), "ps_minus_pf_exec":
-    the same of p_f_exec and p_s_exec}``; the ceiling (a perfect predictor's value on the same
+    the same of p_f_exec and p_s_exec, "es_minus_ps_exec": of p_s_exec and e_s_exec}``; the
+    ceiling (a perfect predictor's value on the same
     set) only for the probabilities."""
     return {"scores": list(SCORES), "pooled": _group(rows, seed, 0),
             "methods": {m: _group([r for r in rows if r["method"] == m], seed, k + 1)

@@ -519,8 +519,9 @@ class _PartEvaluation:
     def calibration_set(self, method: str) -> list[dict]:
         """The calibration set's trial rows of ``method`` (module docstring, step 5), each with
         ``method`` and the comparator scores ``force_closure``, ``epsilon``, ``p_s``
-        (:func:`sim.evaluation.comparators.grasp_scores`), ``p_f_exec`` and ``p_s_exec``
-        (:func:`~sim.evaluation.comparators.execution_scores`), in pose, grasp, repeat order;
+        (:func:`sim.evaluation.comparators.grasp_scores`), ``p_f_exec``, ``p_s_exec`` and
+        ``e_s_exec`` (:func:`~sim.evaluation.comparators.execution_scores`), in pose, grasp,
+        repeat order;
         simulated into ``<method>.calibration.trials.jsonl`` (resumed)."""
         s = self.settings
         labels = None if method == UNMASKED else self.labels[0]

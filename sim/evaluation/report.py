@@ -431,10 +431,12 @@ def _calibration_section(metrics: dict) -> list[_Block]:
 
 SCORE_NAMES = {"force_closure": "nominal force closure", "epsilon": "Ferrari-Canny epsilon",
                "p_f": "P_F", "p_s": "P_S", "p_f_exec": "P_F at the execution noise",
-               "p_s_exec": "P_S at the execution noise"}
+               "p_s_exec": "P_S at the execution noise",
+               "e_s_exec": "robust epsilon E_S at the execution noise"}
 """How the report names the comparator scores (metrics.json ``calibration.comparators``)."""
 GAIN_NAMES = {"ps_minus_pf": ("p_s - p_f", "P_S - P_F"),
-              "ps_minus_pf_exec": ("p_s_exec - p_f_exec", "P_S - P_F at the execution noise")}
+              "ps_minus_pf_exec": ("p_s_exec - p_f_exec", "P_S - P_F at the execution noise"),
+              "es_minus_ps_exec": ("e_s_exec - p_s_exec", "E_S - P_S at the execution noise")}
 """The paired gains of metrics.json ``calibration.comparators``: (CSV name, report name)."""
 
 
@@ -495,14 +497,15 @@ def _comparators_section(comparators: dict, sensitivity: dict | None) -> list[_B
               "closure (1 or 0 at the planned contacts, the plan's mu), the Ferrari-Canny "
               "epsilon (soft fingers, friction cones of 8 edges, torque over the package's "
               "largest radius from the centre of mass), the plan's P_F and P_S (the plan's own, "
-              "or computed on the package under the plan's noise for a P_F plan), and P_F and "
-              "P_S at the execution noise (the sigmas and friction the trials ran with, 100 "
-              "in-plane samples on the package: what a planner told the robot's noise would "
-              "predict). Intervals "
+              "or computed on the package under the plan's noise for a P_F plan), and P_F, "
+              "P_S and the robust epsilon E_S (the mean epsilon of P_S's successful samples, 0 "
+              "for the others) at the execution noise (the sigmas and friction the trials ran "
+              "with, 100 in-plane samples on the package: what a planner told the robot's "
+              "noise would predict). Intervals "
               "95 % from the same cluster-bootstrap resamples for every score; a ceiling (P_F "
               "and P_S only) is what a perfect predictor would reach on the same set.", table,
-              "The paired gains of P_S over P_F (the AUC difference on each of the same "
-              "resamples):", gains,
+              "The paired gains of P_S over P_F, and of E_S over P_S (the AUC difference on "
+              "each of the same resamples):", gains,
               "AUC within each part (all methods):", per_part]
     settings = sensitivity["baseline"]["settings"] if sensitivity else {}
     for point in _scored_points(sensitivity):
