@@ -267,15 +267,15 @@ def test_a_pose_the_margin_blocks_is_planned_without_it_and_says_so(metric, tmp_
         assert pose["grasps"], pose["pose_id"]
         T = np.array(pose["T_table_part"])
         test = pose["margin_test"]
-        if pose["clearance_margin"] == 0.0:
-            _, _, frames, _ = strict.grasp_frames(candidates.centers, candidates.axes,
-                                                  candidates.widths, T)
-            if strict.check(frames, candidates.widths, T).free.any():  # waived for its cost
-                assert test["without"] - test["with"] > MARGIN_COST
-            else:
-                assert test["with"] is None
+        if pose["clearance_margin"] < 0.002:  # at half the margin where that leaves a grasp
+            assert test["with"] is None or test["without"] - test["with"] > MARGIN_COST
+            assert (pose["clearance_margin"] == 0.001) == (test["half"] is not None)
+            if test["with"] is None:  # the flat poses: the margin blocks every candidate
+                _, _, frames, _ = strict.grasp_frames(candidates.centers, candidates.axes,
+                                                      candidates.widths, T)
+                assert not strict.check(frames, candidates.widths, T).free.any()
         else:
-            assert test is None or test["with"] is not None and (
+            assert test is None or test["without"] is None or (
                 test["without"] - test["with"] <= MARGIN_COST)
             assert pose["clearance_margin"] == 0.002
             kept += 1
@@ -299,39 +299,45 @@ def pulley_package(tmp_path_factory):
 
 
 @pytest.mark.shared_parts
-def test_a_margin_that_costs_the_best_grasps_is_waived_at_every_tau(pulley_package, tmp_path):
+def test_a_margin_that_costs_the_best_grasps_is_halved_at_every_tau(pulley_package, tmp_path):
     """The 2 mm margin leaves ariac_pulley's two flat poses only grasps far less robust than
-    those it blocks, so both are planned without it, with their most robust grasps; the test
-    depends on geometry and P_F only, so a plan made directly at tau = 0.5 waives the same poses
-    and holds exactly the grasps of the tau = 0.01 plan above 0.5 (which walked every
-    candidate). A plan with the margin off has the same grasps and no test."""
+    those it blocks (their fingers reach into the web 0.8-1.8 mm from the walls), so both are
+    planned at half of it, 1 mm, with the most robust grasps that keep 1 mm: the grasps a
+    1 mm plan gives where 1 mm costs nothing. The test depends on geometry and P_F only, so a plan made directly at
+    tau = 0.5 halves the same poses and holds exactly the grasps of the tau = 0.01 plan above
+    0.5 (which walked every candidate)."""
     path, package = pulley_package
     params = PlanParams(n=1000, min_prob=0.1)  # more than either walk accepts
     document = plan_grasps(package, GRIPPER, params)
-    strict = CollisionChecker(package.vertices, package.faces, GRIPPER,
-                              margin=params.clearance_margin)
+    strict, half = (CollisionChecker(package.vertices, package.faces, GRIPPER, margin=m)
+                    for m in (0.002, 0.001))
     for pose in document["poses"]:
         test = pose["margin_test"]
-        assert pose["clearance_margin"] == 0.0
+        assert pose["clearance_margin"] == 0.001
         assert test["without"] - test["with"] > MARGIN_COST  # 0.60 / 0.44 and 0.68 / 0.40
         best = pose["grasps"][0]["p_f"]
-        assert best == test["without"] > test["with"] + MARGIN_COST
+        assert best == test["half"] > test["with"] + MARGIN_COST
         assert pose["counts"]["accepted"] < params.n
         widths = np.array([g["width"] for g in pose["grasps"]])
         frames = np.array([g["T_part_gripper"] for g in pose["grasps"]])
-        blocked = ~strict.check(frames, widths, np.array(pose["T_table_part"])).free
-        assert blocked[:5].all()  # the five best grasps do not keep the margin
+        T = np.array(pose["T_table_part"])
+        assert half.check(frames, widths, T).free.all()
+        assert not strict.check(frames[:1], widths[:1], T).free[0]  # the best is within 2 mm
     high = plan_grasps(package, GRIPPER, replace(params, tau=0.5))
-    for low_pose, high_pose in zip(document["poses"], high["poses"], strict=True):
-        assert high_pose["clearance_margin"] == 0.0
+    direct = plan_grasps(package, GRIPPER, replace(params, clearance_margin=0.001))
+    kept = 0
+    for low_pose, high_pose, direct_pose in zip(document["poses"], high["poses"],
+                                                direct["poses"], strict=True):
+        assert high_pose["clearance_margin"] == 0.001
         assert high_pose["margin_test"] == low_pose["margin_test"]
         above = sorted(g["candidate"] for g in low_pose["grasps"] if g["p_f"] > 0.5)
         assert above and sorted(g["candidate"] for g in high_pose["grasps"]) == above
-    free = plan_grasps(package, GRIPPER, replace(params, clearance_margin=0.0))
-    for pose, free_pose in zip(document["poses"], free["poses"], strict=True):
-        assert free_pose["margin_test"] is None
-        assert [(g["candidate"], g["p_f"]) for g in free_pose["grasps"]] == [
-            (g["candidate"], g["p_f"]) for g in pose["grasps"]]
+        if direct_pose["clearance_margin"] == 0.001:  # where 1 mm costs it nothing
+            kept += 1
+            assert [(g["candidate"], g["p_f"]) for g in direct_pose["grasps"]] == [
+                (g["candidate"], g["p_f"]) for g in low_pose["grasps"]]
+    assert kept  # pose 0 (1 mm costs pose 1 0.12 of P_F, so a 1 mm plan halves it again)
     made = run_cli("plan", path, "--n", "100", "--min-prob", "0.1", "-o", tmp_path / "g.json")
     assert made.exit_code == 0, made.stderr
-    assert "clearance margin lowered the best P_F from 0.60 to 0.44" in made.stderr
+    assert ("clearance margin lowered the best P_F from 0.60 to 0.44, so this pose is planned "
+            "at 1 mm (best 0.60)") in made.stderr

@@ -34,20 +34,22 @@ DEFAULT_MARGIN = 0.002
 (``--clearance-margin``; the table is an exact plane in physics too, so the margin is not kept
 from it: :mod:`planner.service.collision`). The physics body's convex pieces bulge 0.4-2.4 mm
 past the true surface; at 2 mm the bbox and hull approach collisions of shared12 in physics
-fell from 1.25 % and 0.0 % to 0.0 % (docs/results.md). A pose where the margin blocks every
-candidate (ariac_gasket lying flat: its rim is thinner than the fingers' reach), or costs it
-its most robust grasps (:data:`MARGIN_COST`), is planned without it, and its grasps.json pose
-records ``clearance_margin`` 0."""
+fell from 1.25 % and 0.0 % to 0.0 % (docs/results.md). A pose where the margin costs the best
+grasp more than :data:`MARGIN_COST` is planned at half of it, or without it where half leaves no
+grasp (ariac_gasket lying flat: its rim is thinner than the fingers' reach); its grasps.json
+pose records the ``clearance_margin`` it kept and its ``margin_test``."""
 
 MARGIN_COST = 0.1
 """The most the clearance margin may lower the best metric of a pose's grasps (P_F or P_S)
-before the pose is planned without it. Tested only where the walk with the margin went through
-every candidate (it accepted fewer than ``n``); the best is over every candidate that is
-collision-free and closes on public faces, whatever tau, so the test depends on geometry and
-the metric only and waives the same poses at every tau. On the catalogue's packages the margin
-lowers the best P_F by at most 0.04 (one sample in 25) where it leaves any grasp, except
-ariac_pulley lying flat (0.60 to 0.44: its fingers reach into the 8-15 mm web between rim and
-hub, 0.8-1.8 mm from the walls, and the grasps the margin leaves fall out when lifted; docs/results.md)."""
+before the pose is planned at half the margin (or, where half leaves no grasp, without it).
+Tested only where the walk with the margin went through every candidate (it accepted fewer than
+``n``); each best is over every candidate that is collision-free at that margin and closes on
+public faces, whatever tau, so the test depends on geometry and the metric only and halves the
+same poses at every tau. ariac_pulley lying flat is the case it was made for: the 2 mm margin
+lowers its best P_F from 0.60 to 0.44 (its best grasps reach into the web between rim and hub,
+0.8-1.8 mm from the walls, and lift 9 of 10 in physics; those the margin leaves fall out), and
+1 mm keeps 0.60. Half, not none: v_pulley's grasps that only a zero margin admits graze its
+groove (10-20 micrometres) and hit the physics body on the way in (docs/results.md)."""
 
 OBJECT_NOISE = {"pf": "isotropic", "ps": "in_plane"}
 """The object noise model of each metric: P_F perturbs the object in 3-D about its centre of
@@ -119,8 +121,8 @@ class PlanParams:
     clearance : float, jaw opening beyond the grasp width (m)
     clearance_margin : float >= 0, how far the swept gripper boxes keep from the masked surface
         (m), in the nominal check and in P_S (each box grown by it on every side; not from the
-        table); waived for a pose where it blocks every candidate or costs the best grasp
-        more than :data:`MARGIN_COST`
+        table); halved for a pose where it costs the best grasp more than
+        :data:`MARGIN_COST`, and waived where half of it leaves no grasp
     seed : int >= 0
     robustness : RobustnessParams (samples, mu, sigmas)
     """

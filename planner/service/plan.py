@@ -327,38 +327,54 @@ def _plan_pose(pose, candidates: _Candidates, cache: _Robustness,
 
 
 def _margin_test(pose, candidates: _Candidates, walk: _Walk, cache: _Robustness,
-                 without: tuple[CollisionChecker, _Robustness], max_opening: float) -> dict:
-    """The best metric a pose's grasps can have with the clearance margin and without it.
+                 levels: dict[str, tuple[CollisionChecker, _Robustness]],
+                 max_opening: float) -> dict:
+    """The best metric a pose's grasps can have at the clearance margin, at half of it and
+    without it.
 
     ``walk`` is the pose's walk with the margin, and went through every candidate (it accepted
-    fewer than ``n``); ``cache`` its robustness; ``without`` the checker and robustness without
-    the margin (for ``ps`` already begun on this pose). Only the candidates the margin walk
-    found hitting the part are checked again: the margin grows the boxes against the part only,
-    so every other verdict is the same without it.
+    fewer than ``n``); ``cache`` its robustness; ``levels`` the checker and robustness at half
+    the margin (``"half"``) and without it (``"without"``), for ``ps`` already begun on this
+    pose. Only the candidates the margin walk found hitting the part are checked again: the
+    margin grows the boxes against the part only, so every other verdict is the same at any
+    margin.
 
-    Returns ``{"with": float | None, "without": float | None}``: the highest metric over the
-    candidates that are collision-free and close on public faces (whatever tau), None where
-    there are none.
+    Returns ``{"with", "half", "without"}``, each the highest metric (float) over the
+    candidates that are collision-free at that margin and close on public faces (whatever
+    tau), or None where there are none.
     """
-    checker, cache_without = without
-    freed = []
-    for block in np.unique(walk.blocked // BLOCK):
-        rows = walk.blocked[walk.blocked // BLOCK == block]
-        _, _, frames, _ = checker.grasp_frames(candidates.centers[rows], candidates.axes[rows],
-                                               candidates.widths[rows], pose.T_table_part)
-        freed.append(rows[checker.check(frames, candidates.widths[rows], pose.T_table_part).free])
-    freed = np.concatenate(freed) if freed else np.zeros(0, dtype=np.int64)
+    freed = _free_rows(pose, candidates, walk.blocked, levels["without"][0])
     closing = close_jaws(cache.scene, candidates.centers[freed], candidates.axes[freed],
                          max_opening)
     freed = freed[_touches_public_only(closing, cache.roles, candidates.axes[freed])]
-    rows = np.concatenate([walk.accessible, freed])
-    cache_without.compute(_block_masks(rows, len(candidates.widths)))
+    rows = {"without": np.concatenate([walk.accessible, freed]),
+            "half": np.concatenate([walk.accessible,
+                                    _free_rows(pose, candidates, freed, levels["half"][0])])}
+    test = {"with": _best(cache.score[walk.accessible])}
+    for name in ("half", "without"):
+        level_cache = levels[name][1]
+        level_cache.compute(_block_masks(rows[name], len(candidates.widths)))
+        test[name] = _best(level_cache.score[rows[name]])
+    return test
 
-    def best(scores: np.ndarray) -> float | None:
-        return float(scores.max()) if len(scores) else None
 
-    return {"with": best(cache.score[walk.accessible]),
-            "without": best(cache_without.score[rows])}
+def _best(scores: np.ndarray) -> float | None:
+    return float(scores.max()) if len(scores) else None
+
+
+def _free_rows(pose, candidates: _Candidates, rows: np.ndarray,
+               checker: CollisionChecker) -> np.ndarray:
+    """The candidates of ``rows`` (r,) (sorted indices) that ``checker`` finds collision-free in
+    ``pose``, checked block by block."""
+    free = []
+    for block in np.unique(rows // BLOCK):
+        these = rows[rows // BLOCK == block]
+        _, _, frames, _ = checker.grasp_frames(candidates.centers[these],
+                                               candidates.axes[these],
+                                               candidates.widths[these], pose.T_table_part)
+        free.append(these[checker.check(frames, candidates.widths[these],
+                                        pose.T_table_part).free])
+    return np.concatenate(free) if free else np.zeros(0, dtype=np.int64)
 
 
 def _block_masks(rows: np.ndarray, total: int) -> dict[int, np.ndarray]:
@@ -372,15 +388,15 @@ def _block_masks(rows: np.ndarray, total: int) -> dict[int, np.ndarray]:
     return masks
 
 
-def _waives(test: dict, counts: dict) -> bool:
-    """Whether a pose is planned without the clearance margin: the margin blocks every
-    candidate, or it costs the pose's best grasp more than :data:`MARGIN_COST` of the metric
-    (``test`` from :func:`_margin_test`)."""
-    if _none_free(counts):
-        return True
-    if test["without"] is None:
-        return False
-    return test["with"] is None or test["without"] - test["with"] > MARGIN_COST
+def _pose_margin(test: dict, margin: float) -> float:
+    """The clearance margin a pose is planned at (``test`` from :func:`_margin_test`): the
+    plan's, unless it costs the pose's best grasp more than :data:`MARGIN_COST` of the metric
+    (or leaves none that another margin has); then half of it where that leaves a grasp, else
+    none."""
+    kept, half, without = test["with"], test["half"], test["without"]
+    if without is None or (kept is not None and without - kept <= MARGIN_COST):
+        return margin
+    return margin / 2 if half is not None else 0.0
 
 
 def _grasp_records(pose, walk: _Walk, candidates: _Candidates, cache: _Robustness) -> list[dict]:
@@ -412,20 +428,14 @@ def _grasp_records(pose, walk: _Walk, candidates: _Candidates, cache: _Robustnes
     ]
 
 
-def _none_free(counts: dict) -> bool:
-    """Whether a pose's walk found every candidate blocked (a rejection flag on each: the
-    walk then went through all of them, as it stops only at ``n`` accepted grasps)."""
-    return 0 < counts["evaluated"] == sum(counts[name] for name in FLAG_NAMES)
-
-
-def _without_margin(package, candidates, gripper, params: PlanParams, streams, workers: int,
-                    cache: _Robustness) -> tuple[CollisionChecker, _Robustness]:
-    """The collision checker and robustness of a pose planned without the clearance margin:
+def _margin_level(package, candidates, gripper, params: PlanParams, streams, workers: int,
+                  cache: _Robustness, margin: float) -> tuple[CollisionChecker, _Robustness]:
+    """The collision checker and robustness of a pose planned at another clearance margin:
     with ``pf`` the same robustness (P_F does not depend on the pose or the margin), with
-    ``ps`` its own (P_S tests each sample's approach, with the margin or without)."""
-    params = replace(params, clearance_margin=0.0)
+    ``ps`` its own (P_S tests each sample's approach at the margin)."""
+    params = replace(params, clearance_margin=margin)
     checker = CollisionChecker(package.vertices, package.faces, gripper,
-                               backoff=params.backoff, clearance=params.clearance)
+                               backoff=params.backoff, clearance=params.clearance, margin=margin)
     if params.metric == "pf":
         return checker, cache
     return checker, _Robustness(package, candidates, gripper, params, streams, workers, checker)
@@ -456,7 +466,7 @@ def plan_grasps(package: UploadPackage, gripper: ParallelJawGripper, params: Pla
                                backoff=params.backoff, clearance=params.clearance,
                                margin=params.clearance_margin)
     cache = _Robustness(package, candidates, gripper, params, streams, workers, checker)
-    without = None  # (checker, robustness) without the margin, made when a pose needs them
+    levels = None  # (checker, robustness) at half the margin and without, made when needed
     poses = planned_poses(package, params.min_prob, params.keep_fallen)
     total = len(candidates.widths)
     step = (lambda k: progress(k, total)) if progress else (lambda k: None)
@@ -472,16 +482,19 @@ def plan_grasps(package: UploadPackage, gripper: ParallelJawGripper, params: Pla
                               workers, step)
             test = None
             if margin > 0 and walk.counts["accepted"] < params.n:  # every candidate walked
-                if without is None:
-                    without = _without_margin(package, candidates, gripper, params, streams,
-                                              workers, cache)
-                without[1].begin_pose(index, pose)
-                test = _margin_test(pose, candidates, walk, cache, without, gripper.max_opening)
-                if _waives(test, walk.counts):
-                    margin, pose_cache = 0.0, without[1]
+                if levels is None:
+                    levels = {name: _margin_level(package, candidates, gripper, params, streams,
+                                                  workers, cache, level)
+                              for name, level in (("half", margin / 2), ("without", 0.0))}
+                for _, level_cache in levels.values():
+                    level_cache.begin_pose(index, pose)
+                test = _margin_test(pose, candidates, walk, cache, levels, gripper.max_opening)
+                margin = _pose_margin(test, margin)
+                if margin != params.clearance_margin:
+                    level_checker, pose_cache = levels["half" if margin > 0 else "without"]
                     walk = _plan_pose(  # not counted again in the progress
-                        pose, candidates, pose_cache, without[0], params, gripper.max_opening,
-                        workers, lambda k: None)
+                        pose, candidates, pose_cache, level_checker, params,
+                        gripper.max_opening, workers, lambda k: None)
             grasps = _grasp_records(pose, walk, candidates, pose_cache)
             records.append({
                 "pose_id": pose.id,
@@ -497,8 +510,9 @@ def plan_grasps(package: UploadPackage, gripper: ParallelJawGripper, params: Pla
                 poses_done(len(records), len(poses))
     finally:
         cache.close()
-        if without is not None and without[1] is not cache:
-            without[1].close()
+        for _, level_cache in (levels or {}).values():
+            if level_cache is not cache:
+                level_cache.close()
     return {
         "format": FORMAT,
         "package_sha256": package_sha256(package),

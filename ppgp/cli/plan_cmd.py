@@ -161,14 +161,13 @@ def _report(document: dict, output) -> None:
 
 
 def _waived(pose: dict, margin: float, metric: str) -> str:
-    """The note of a pose planned without the plan's clearance margin (it blocked every
-    candidate there, or cost the best grasp more than MARGIN_COST), else nothing."""
+    """The note of a pose planned at less than the plan's clearance margin (it cost the best
+    grasp more than MARGIN_COST there, or left none), else nothing."""
     if pose["clearance_margin"] == margin:
         return ""
-    test = pose["margin_test"]
-    if test["with"] is None:
-        why = "left no grasp"
-    else:
-        name = "P_F" if metric == "pf" else "P_S"
-        why = f"lowered the best {name} from {test['without']:.2f} to {test['with']:.2f}"
-    return f"; the {margin * 1000:g} mm clearance margin {why}, so this pose is planned without it"
+    test, name = pose["margin_test"], "P_F" if metric == "pf" else "P_S"
+    why = ("left no grasp" if test["with"] is None else
+           f"lowered the best {name} from {test['without']:.2f} to {test['with']:.2f}")
+    kept = pose["clearance_margin"]
+    then = (f"at {kept * 1000:g} mm (best {test['half']:.2f})" if kept > 0 else "without it")
+    return f"; the {margin * 1000:g} mm clearance margin {why}, so this pose is planned {then}"
