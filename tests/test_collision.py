@@ -336,6 +336,25 @@ def test_box_margin_is_how_deep_the_mesh_may_reach_into_a_box(depth, margin, col
     assert bool(result.mesh_collision[0]) == collides
 
 
+@pytest.mark.parametrize("margin, collides", [(0.0, False), (0.0004, False), (0.001, True),
+                                              (0.002, True)])
+def test_the_margin_grows_the_whole_box_not_only_its_edges(margin, collides):
+    """A 1 mm cube 0.5 mm off the middle of finger 2's outer face (gripper frame = part frame):
+    a margin above 0.5 mm reaches it through the grown face, far from any of the box's edges,
+    so only the grown box itself (not the edge rays) can find it."""
+    hand = load_gripper("franka_hand")
+    extents, transforms = collision_boxes(hand, hand.max_opening, sweep=0.0)
+    centre, size = transforms[2, :3, 3], extents[2]
+    outer = centre[1] + size[1] / 2
+    assert outer > 0 and size.min() > 0.005  # finger 2 is the +y finger; the cube is far from its edges
+    cube = box_mesh((0.001, 0.001, 0.001), (centre[0], outer + 0.001, centre[2]))
+    checker = CollisionChecker(cube.vertices, cube.faces, hand, backoff=0.0, clearance=0.0,
+                               margin=margin)
+    result = checker.check(np.eye(4)[None], np.array([hand.max_opening]), None)
+    assert not result.inside[0]
+    assert bool(result.mesh_collision[0]) == collides
+
+
 def test_a_box_margin_wider_than_a_box_is_refused():
     hand = load_gripper("franka_hand")
     with pytest.raises(PpgpError, match="box_margin"):

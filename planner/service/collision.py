@@ -204,7 +204,7 @@ class CollisionChecker:
         self._table_half = extents / 2.0  # (3, 3) swept box half-sizes against the table
         self._half = self._table_half + self.margin  # and grown by the margin, the mesh
         self._centres = transforms[:, :3, 3]  # (3, 3) swept box centres at opening 0
-        self._boxes = fcl_collision_objects(extents, transforms)
+        self._boxes = fcl_collision_objects(extents + 2.0 * self.margin, transforms)  # grown
         self._request = fcl.CollisionRequest(num_max_contacts=1, enable_contact=False)
 
     def check(
