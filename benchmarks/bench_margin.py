@@ -6,8 +6,8 @@ first label, it masks the part with bbox and hull and plans the most probable st
 each margin (franka_hand, the planner's defaults otherwise), printing the grasps returned per
 method and margin: a pose that keeps fewer than ``n`` lost candidates to the margin. Where the
 planner tested what the margin costs the pose (its walk with the margin went through every
-candidate), the best P_F with and without it follows in brackets, and ``waived`` where the pose
-was planned without it (grasps.json ``margin_test``, docs/method.md).
+candidate), the best P_F with and without it follows in brackets, and the margin the pose was
+planned at where that is less (grasps.json ``margin_test``, docs/method.md).
 """
 
 from __future__ import annotations
@@ -54,12 +54,15 @@ def main() -> None:
 
 
 def _kept(pose: dict, margin: float) -> str:
-    """The grasps a pose returned, with its margin test (best P_F with / without) if any."""
+    """The grasps a pose returned, with its margin test (best P_F with / without the margin)
+    and the margin it kept, if any."""
     text = str(len(pose["grasps"]))
     test = pose["margin_test"]
     if test is not None:
         best = [("-" if v is None else f"{v:.2f}") for v in (test["with"], test["without"])]
-        text += f" ({best[0]} / {best[1]}{', waived' if pose['clearance_margin'] != margin else ''})"
+        kept = pose["clearance_margin"]
+        at = f", at {kept * 1000:g} mm" if kept != margin else ""
+        text += f" ({best[0]} / {best[1]}{at})"
     return text
 
 

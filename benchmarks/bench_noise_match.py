@@ -4,13 +4,12 @@ Run by hand on a finished ``ppgp evaluate CAMPAIGN --sensitivity -o RUN``:
 
     OMP_NUM_THREADS=1 python benchmarks/bench_noise_match.py RUN [--samples 100]
 
-``ppgp evaluate`` now scores P_F and P_S at the execution noise itself (comparators
+``ppgp evaluate`` now scores P_F, P_S and E_S at the execution noise itself (comparators
 ``p_f_exec``, ``p_s_exec``, ``e_s_exec``: :func:`sim.evaluation.comparators.execution_scores`);
-this rescoring is for a run made before that, or at another ``--samples``. It asks what a planner told the
-execution noise would predict: for every calibration grasp of
-every part and method (``RUN/work/<part>/tau0.<method>.grasps.json``, on the package
-``<method>.ppgp`` the planner saw), P_F, P_S and the robust epsilon E_S from the same
-``--samples`` in-plane noise
+this rescoring is for a run made before that, or at another ``--samples``. It asks what a
+planner told the execution noise would predict: for every calibration grasp of every part and
+method (``RUN/work/<part>/tau0.<method>.grasps.json``, on the package ``<method>.ppgp`` the
+planner saw), P_F, P_S and the robust epsilon E_S from the same ``--samples`` in-plane noise
 samples (:func:`sim.evaluation.comparators.execution_scores`) with the sigmas and friction
 the trials ran with (each trial row's ``noise``), once per execution: the calibration trials
 (``<method>.calibration.trials.jsonl``) and each sensitivity point's

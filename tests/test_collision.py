@@ -346,7 +346,7 @@ def test_the_margin_grows_the_whole_box_not_only_its_edges(margin, collides):
     extents, transforms = collision_boxes(hand, hand.max_opening, sweep=0.0)
     centre, size = transforms[2, :3, 3], extents[2]
     outer = centre[1] + size[1] / 2
-    assert outer > 0 and size.min() > 0.005  # finger 2 is the +y finger; the cube is far from its edges
+    assert outer > 0 and size.min() > 0.005  # finger 2 is the +y one; the cube is far from edges
     cube = box_mesh((0.001, 0.001, 0.001), (centre[0], outer + 0.001, centre[2]))
     checker = CollisionChecker(cube.vertices, cube.faces, hand, backoff=0.0, clearance=0.0,
                                margin=margin)

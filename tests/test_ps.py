@@ -303,9 +303,9 @@ def test_a_margin_that_costs_the_best_grasps_is_halved_at_every_tau(pulley_packa
     """The 2 mm margin leaves ariac_pulley's two flat poses only grasps far less robust than
     those it blocks (their fingers reach into the web 0.8-1.8 mm from the walls), so both are
     planned at half of it, 1 mm, with the most robust grasps that keep 1 mm: the grasps a
-    1 mm plan gives where 1 mm costs nothing. The test depends on geometry and P_F only, so a plan made directly at
-    tau = 0.5 halves the same poses and holds exactly the grasps of the tau = 0.01 plan above
-    0.5 (which walked every candidate)."""
+    1 mm plan gives where 1 mm costs nothing. The test depends on geometry and P_F only, so a
+    plan made directly at tau = 0.5 halves the same poses and holds exactly the grasps of the
+    tau = 0.01 plan above 0.5 (which walked every candidate)."""
     path, package = pulley_package
     params = PlanParams(n=1000, min_prob=0.1)  # more than either walk accepts
     document = plan_grasps(package, GRIPPER, params)
