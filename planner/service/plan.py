@@ -341,16 +341,25 @@ def _margin_test(pose, candidates: _Candidates, walk: _Walk, cache: _Robustness,
 
     Returns ``{"with", "half", "without"}``, each the highest metric (float) over the
     candidates that are collision-free at that margin and close on public faces (whatever
-    tau), or None where there are none.
+    tau), or None where there are none. With ``pf`` (the same P_F at every margin) and a
+    ``with``, the blocked candidates whose P_F cannot beat it by more than :data:`MARGIN_COST`
+    are not checked again, so ``half`` and ``without`` are then exact only where they decide
+    (above that; else they are ``with``).
     """
-    freed = _free_rows(pose, candidates, walk.blocked, levels["without"][0])
+    test = {"with": _best(cache.score[walk.accessible])}
+    blocked = walk.blocked
+    if test["with"] is not None and levels["without"][1] is cache:
+        # pf: the metric does not depend on the margin, so only a blocked candidate that could
+        # beat the best kept one by more than MARGIN_COST can change the pose's margin
+        cache.compute(_block_masks(blocked, len(candidates.widths)))
+        blocked = blocked[cache.score[blocked] > test["with"] + MARGIN_COST]
+    freed = _free_rows(pose, candidates, blocked, levels["without"][0])
     closing = close_jaws(cache.scene, candidates.centers[freed], candidates.axes[freed],
                          max_opening)
     freed = freed[_touches_public_only(closing, cache.roles, candidates.axes[freed])]
     rows = {"without": np.concatenate([walk.accessible, freed]),
             "half": np.concatenate([walk.accessible,
                                     _free_rows(pose, candidates, freed, levels["half"][0])])}
-    test = {"with": _best(cache.score[walk.accessible])}
     for name in ("half", "without"):
         level_cache = levels[name][1]
         level_cache.compute(_block_masks(rows[name], len(candidates.widths)))
