@@ -46,6 +46,7 @@ from __future__ import annotations
 import copy
 import hashlib
 import math
+import multiprocessing
 import os
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -121,6 +122,17 @@ def _candidates(package: UploadPackage, gripper: ParallelJawGripper, params: Pla
 # ------------------------------------------------------- robustness blocks, in any process
 
 _WORKER: dict = {}
+
+
+def _pool_context() -> multiprocessing.context.BaseContext:
+    """The start method of the robustness pools: ``forkserver``, its server forked once from a
+    fresh single-threaded process with this module imported. A plain fork of this process
+    copies whatever its other threads hold locked (Embree's ray-casting threads, a live pool's
+    feeder), and a worker forked so hung in ``RayScene.cast``; spawn would import every
+    module again per worker."""
+    context = multiprocessing.get_context("forkserver")
+    context.set_forkserver_preload([__name__])
+    return context
 
 
 def _init_worker(vertices: np.ndarray, faces: np.ndarray, checker_args: tuple | None) -> None:
@@ -210,7 +222,7 @@ class _Robustness:
         if self._workers > 1 and len(tasks) > 1:
             if self._pool is None:
                 self._pool = ProcessPoolExecutor(
-                    self._workers, initializer=_init_worker,
+                    self._workers, mp_context=_pool_context(), initializer=_init_worker,
                     initargs=(self._package.vertices, self._package.faces,
                               self._checker_args if self.metric == "ps" else None))
             results = self._pool.map(_robustness_block_in_worker, [args for _, args in tasks])
@@ -243,11 +255,11 @@ def _touches_public_only(closing, roles: np.ndarray, axes: np.ndarray) -> np.nda
     return public & (n1u < 0) & (n2u > 0)
 
 
-def _collisions(pose, candidates: _Candidates, checker: CollisionChecker, block: int):
-    """Collision result of one pose for candidate block ``block``."""
-    span = slice(block * BLOCK, (block + 1) * BLOCK)
-    widths = candidates.widths[span]
-    _, _, frames, _ = checker.grasp_frames(candidates.centers[span], candidates.axes[span],
+def _collisions(pose, candidates: _Candidates, checker: CollisionChecker, index):
+    """Collision result of one pose for the candidates ``index`` (a slice, e.g. one block, or
+    an (r,) int array of at most one block's candidates)."""
+    widths = candidates.widths[index]
+    _, _, frames, _ = checker.grasp_frames(candidates.centers[index], candidates.axes[index],
                                            widths, pose.T_table_part)
     return checker.check(frames, widths, pose.T_table_part)
 
@@ -291,7 +303,8 @@ def _plan_pose(pose, candidates: _Candidates, cache: _Robustness,
         if counts["accepted"] >= params.n:
             break
         group_blocks = range(first, min(first + group, blocks))
-        results = {b: _collisions(pose, candidates, checker, b) for b in group_blocks}
+        results = {b: _collisions(pose, candidates, checker, slice(b * BLOCK, (b + 1) * BLOCK))
+                   for b in group_blocks}
         cache.compute({b: r.free for b, r in results.items()})
         for block, result in results.items():
             if counts["accepted"] >= params.n:
@@ -375,14 +388,8 @@ def _free_rows(pose, candidates: _Candidates, rows: np.ndarray,
                checker: CollisionChecker) -> np.ndarray:
     """The candidates of ``rows`` (r,) (sorted indices) that ``checker`` finds collision-free in
     ``pose``, checked block by block."""
-    free = []
-    for block in np.unique(rows // BLOCK):
-        these = rows[rows // BLOCK == block]
-        _, _, frames, _ = checker.grasp_frames(candidates.centers[these],
-                                               candidates.axes[these],
-                                               candidates.widths[these], pose.T_table_part)
-        free.append(these[checker.check(frames, candidates.widths[these],
-                                        pose.T_table_part).free])
+    free = [these[_collisions(pose, candidates, checker, these).free]
+            for these in (rows[rows // BLOCK == block] for block in np.unique(rows // BLOCK))]
     return np.concatenate(free) if free else np.zeros(0, dtype=np.int64)
 
 
