@@ -104,10 +104,28 @@ PIECE_SHRINK = 0.001
 """m: each coacd piece is shrunk by PyBullet's collision margin of URDF meshes (module
 docstring, "Contacts")."""
 
-_COACD_PARAMS = {"max_convex_hull": -1, "preprocess_mode": "auto", "resolution": 1000,
-                 "mcts_nodes": 20, "mcts_iterations": 50, "mcts_max_depth": 2, "merge": True}
-"""coacd parameters other than threshold and seed (part of the cache key); lighter than coacd's
-defaults (resolution 2000, mcts_iterations 150, mcts_max_depth 3), measured in the docs."""
+_COACD_PARAMS = {"max_convex_hull": -1, "resolution": 1000, "mcts_nodes": 20,
+                 "mcts_iterations": 50, "mcts_max_depth": 2, "merge": True}
+"""coacd parameters other than threshold, seed and preprocess mode (part of the cache key);
+lighter than coacd's defaults (resolution 2000, mcts_iterations 150, mcts_max_depth 3),
+measured in the docs."""
+
+
+def preprocess_mode(mesh) -> str:
+    """coacd's ``preprocess_mode`` for a part mesh (trimesh.Trimesh): ``"off"`` for a closed,
+    consistently wound volume, else ``"auto"``.
+
+    coacd's ``auto`` runs its own manifold check and, where that fails, rebuilds the mesh from
+    a voxel grid of ``preprocess_resolution`` (50) cells a side before decomposing. Its check
+    also fails closed volumes with nearly touching triangles ("Triangle self-intersection":
+    tm_octagonal_pocket_bracket, tm_angle_block), and the 50-cell rebuild of a 229 mm bracket
+    grew its pieces 3.2 mm past the true surface (volume 1.53 times the part's), where the
+    fingers of planned grasps then collided; decomposed as it is, its pieces' vertices stay
+    within 0.01 mm of the surface (volume 1.08 times). The check itself aborted coacd's process
+    on so_d435_wrist_mount, which decomposes without it. An open mesh (trimesh's ``is_volume``
+    false) keeps ``auto``: without the rebuild, coacd left some of one open part uncovered and
+    grew another (docs/physics.md, "coacd's voxel rebuild")."""
+    return "off" if mesh.is_volume else "auto"
 
 
 @dataclass(frozen=True)
@@ -141,37 +159,40 @@ def coacd_version() -> str:
     return importlib.metadata.version("coacd")
 
 
-def _entry_key(part_sha256: str, threshold: float, seed: int) -> str:
+def _entry_key(part_sha256: str, threshold: float, seed: int, preprocess: str) -> str:
     spec = {"format": FORMAT, "part_sha256": part_sha256, "threshold": float(threshold),
             "seed": int(seed), "coacd": coacd_version(), "shrink": PIECE_SHRINK,
-            **_COACD_PARAMS}
+            "preprocess_mode": preprocess, **_COACD_PARAMS}
     digest = hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()
     return f"{part_sha256[:12]}-{digest[:20]}"
 
 
 def _decompose(name: str, vertices: np.ndarray, faces: np.ndarray, threshold: float,
-               seed: int) -> list[tuple[np.ndarray, np.ndarray]]:
+               seed: int, preprocess: str) -> list[tuple[np.ndarray, np.ndarray]]:
     """coacd pieces of part ``name``'s mesh (:func:`_run_coacd`), run in a child process: coacd
-    aborts its process on some meshes (an assertion in its triangle intersection test on
-    so_d435_wrist_mount), which then becomes a one-line PpgpError here."""
+    aborts its process on some meshes (an assertion in the triangle intersection test of its
+    manifold check on so_d435_wrist_mount, with ``auto``), which then becomes a one-line
+    PpgpError here."""
     context = multiprocessing.get_context("spawn")
     with single_threaded_children(), ProcessPoolExecutor(1, mp_context=context) as pool:
         try:
-            return pool.submit(_run_coacd, vertices, faces, threshold, seed).result()
+            return pool.submit(_run_coacd, vertices, faces, threshold, seed, preprocess).result()
         except BrokenProcessPool:
             raise PpgpError(f"coacd crashed decomposing part {name} (threshold {threshold:g}): "
                             "try another --coacd-threshold, or repair the mesh") from None
 
 
-def _run_coacd(vertices: np.ndarray, faces: np.ndarray, threshold: float,
-               seed: int) -> list[tuple[np.ndarray, np.ndarray]]:
-    """coacd pieces of a mesh: list of ((v, 3) float, (f, 3) int), convex each."""
+def _run_coacd(vertices: np.ndarray, faces: np.ndarray, threshold: float, seed: int,
+               preprocess: str) -> list[tuple[np.ndarray, np.ndarray]]:
+    """coacd pieces of a mesh: list of ((v, 3) float, (f, 3) int), convex each; ``preprocess``
+    is coacd's ``preprocess_mode`` (:func:`preprocess_mode`)."""
     import coacd
 
     coacd.set_log_level("error")
     mesh = coacd.Mesh(np.ascontiguousarray(vertices, dtype=np.float64),
                       np.ascontiguousarray(faces, dtype=np.int32))
-    parts = coacd.run_coacd(mesh, threshold=float(threshold), seed=int(seed), **_COACD_PARAMS)
+    parts = coacd.run_coacd(mesh, threshold=float(threshold), seed=int(seed),
+                            preprocess_mode=preprocess, **_COACD_PARAMS)
     return [(np.asarray(v, dtype=np.float64), np.asarray(f, dtype=np.int64)) for v, f in parts]
 
 
@@ -260,14 +281,15 @@ def urdf_text(pieces: int, mass: float, inertia_diag, mu: float = DEFAULT_MU) ->
     )
 
 
-def _build_entry(final: Path, part, threshold: float, seed: int) -> None:
+def _build_entry(final: Path, part, threshold: float, seed: int, preprocess: str) -> None:
     """Decompose ``part`` into a temporary folder beside ``final`` and rename it into place."""
     final.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{final.name}.", dir=final.parent))
     try:
         tmp.chmod(0o777 & ~current_umask())  # mkdtemp makes 0700; a shared cache must stay readable
         start = time.perf_counter()
-        pieces = _decompose(part.name, part.mesh.vertices, part.mesh.faces, threshold, seed)
+        pieces = _decompose(part.name, part.mesh.vertices, part.mesh.faces, threshold, seed,
+                            preprocess)
         seconds = time.perf_counter() - start
         if not pieces:
             raise PpgpError(f"coacd returned no convex pieces for part {part.name}: "
@@ -280,7 +302,8 @@ def _build_entry(final: Path, part, threshold: float, seed: int) -> None:
             (tmp / f"piece_{i:03d}.obj").write_text(_obj_text(v, f), encoding="utf-8")
         manifest = {"format": FORMAT, "part": part.name, "part_sha256": part.sha256,
                     "threshold": float(threshold), "seed": int(seed),
-                    "coacd": coacd_version(), "coacd_params": _COACD_PARAMS,
+                    "coacd": coacd_version(),
+                    "coacd_params": {"preprocess_mode": preprocess, **_COACD_PARAMS},
                     "shrink": PIECE_SHRINK, "pieces": len(pieces), "thin_pieces": thin,
                     "vertices": [len(v) for v, _ in pieces],
                     "coacd_seconds": round(seconds, 3)}
@@ -342,7 +365,8 @@ def prepare_part_body(part, cache_dir: str | os.PathLike | None = None,
                hint=f"e.g. {DEFAULT_THRESHOLD:g}")
     check_int(seed, "coacd seed", "the seed", low=0)
     root = cache_root(cache_dir)
-    entry = root / "coacd" / _entry_key(part.sha256, threshold, seed)
+    preprocess = preprocess_mode(part.mesh)
+    entry = root / "coacd" / _entry_key(part.sha256, threshold, seed, preprocess)
     built_in = None  # seconds, when this call decomposed the part
     if not (entry / "manifest.json").exists():
         try:
@@ -352,7 +376,7 @@ def prepare_part_body(part, cache_dir: str | os.PathLike | None = None,
                               "first time for this part, cached in %s)...", part.name,
                               threshold, root)
                     start = time.perf_counter()
-                    _build_entry(entry, part, threshold, seed)
+                    _build_entry(entry, part, threshold, seed, preprocess)
                     built_in = time.perf_counter() - start
         except PermissionError as err:
             raise PpgpError(f"cannot write the part cache {root}: {err.strerror}; set "

@@ -10,7 +10,7 @@ import sys
 import trimesh
 
 from planner.owner.part import load_part
-from sim.body import DEFAULT_THRESHOLD, _entry_key, read_manifest
+from sim.body import DEFAULT_THRESHOLD, _entry_key, preprocess_mode, read_manifest
 
 CHILD = """
 import logging, sys
@@ -32,7 +32,8 @@ def test_two_processes_asking_at_once_decompose_the_part_once(tmp_path):
     trimesh.boolean.union([arm, leg], engine="manifold").export(mesh)  # concave: > 1 piece
     part = load_part(mesh, units="m")
     cache = tmp_path / "cache"
-    entry = cache / "coacd" / _entry_key(part.sha256, DEFAULT_THRESHOLD, 0)
+    entry = cache / "coacd" / _entry_key(part.sha256, DEFAULT_THRESHOLD, 0,
+                                      preprocess_mode(part.mesh))
     entry.parent.mkdir(parents=True)
     with open(entry.parent / f".{entry.name}.lock", "a", encoding="utf-8") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)  # as if a third process were decomposing it

@@ -8,6 +8,7 @@ import re
 import pytest
 import trimesh
 
+import sim.body
 from tests.conftest import shared_path
 from tests.helpers import run_cli
 
@@ -32,10 +33,14 @@ def test_a_decomposition_is_announced_the_first_time_only(tmp_path):
 
 
 @pytest.mark.shared_parts
-def test_a_part_coacd_crashes_on_is_one_line_and_exit_2_not_a_dead_process(tmp_path):
-    """coacd aborts its process on so_d435_wrist_mount (an assertion in its triangle
-    intersection test); the decomposition runs in a child, so ppgp says so in one line and
-    writes nothing to the cache."""
+def test_a_part_coacd_crashes_on_is_one_line_and_exit_2_not_a_dead_process(tmp_path, monkeypatch):
+    """coacd aborts its process on so_d435_wrist_mount when it checks the mesh for
+    manifoldness (an assertion in its triangle intersection test; preprocess ``auto``); the
+    decomposition runs in a child, so ppgp says so in one line and writes nothing to the cache.
+    A closed volume such as this part now skips coacd's check (``sim.body.preprocess_mode``,
+    with which it decomposes into 73 pieces), so the check is asked for here, as for an open
+    mesh."""
+    monkeypatch.setattr(sim.body, "preprocess_mode", lambda mesh: "auto")
     cache = tmp_path / "cache"
     result = run_cli("drop", shared_path("so_d435_wrist_mount"), "--units", "mm", "--n", 1,
                      "--cache", cache, "-o", tmp_path / "drops.json")

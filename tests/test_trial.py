@@ -422,6 +422,28 @@ def test_the_coacd_cache_is_reused_and_keyed_by_parameters(box, cache, monkeypat
                 if f.startswith(".") and os.path.isdir(os.path.join(parent, f))]
 
 
+@pytest.mark.shared_parts
+def test_a_closed_part_coacd_calls_self_intersecting_is_decomposed_as_it_is():
+    """coacd's manifold check fails tm_octagonal_pocket_bracket (a closed volume) and its
+    "auto" preprocess rebuilt it from a 50-cell voxel grid, whose pieces bulged 3.2 mm past
+    its surface at threshold 0.02 (the planned grasps' fingers then hit them). Decomposed as it
+    is (here at threshold 0.3: one piece, the convex hull, 0.57 mm out after the rebuild), the
+    piece's vertices lie on the true surface; an open mesh still gets coacd's rebuild."""
+    from tests.conftest import shared_path
+
+    part = load_part(shared_path("tm_octagonal_pocket_bracket"), units="m")
+    assert sim.body.preprocess_mode(part.mesh) == "off"
+    outside = {}
+    for mode in ("off", "auto"):
+        pieces = sim.body._run_coacd(part.mesh.vertices, part.mesh.faces, 0.3, 0, mode)
+        vertices = np.vstack([v for v, _ in pieces])
+        outside[mode] = -trimesh.proximity.signed_distance(part.mesh, vertices).max()
+    assert outside["off"] < 5e-5 and outside["auto"] > 3e-4, outside
+    open_box = trimesh.creation.box((0.02, 0.02, 0.02))
+    open_box.update_faces(np.arange(len(open_box.faces)) > 1)  # one side removed
+    assert sim.body.preprocess_mode(open_box) == "auto"
+
+
 @pytest.fixture(scope="module")
 def cubes(folder, cache):
     """20 separate 10 mm cubes on a 5 x 4 grid (one part): 20 convex pieces."""
