@@ -86,6 +86,20 @@ class Perturbation:
         T[1, 3] += self.object_dy
         return T
 
+    def gripper_in_part(self, T_rest: np.ndarray, T_part_gripper: np.ndarray) -> np.ndarray:
+        """(4, 4) the executed gripper in the frame of the part where it rests: the part at
+        :meth:`object_pose` of ``T_rest``, the gripper carried by the nominal ``T_rest`` at
+        :meth:`gripper_pose` of ``T_part_gripper`` (the pre-grasp of :mod:`sim.trial`)."""
+        T_rest = np.asarray(T_rest, dtype=float)
+        T_grasp = T_rest @ self.gripper_pose(np.asarray(T_part_gripper, dtype=float))
+        return np.linalg.solve(self.object_pose(T_rest), T_grasp)
+
+    @classmethod
+    def of_row(cls, row: dict) -> "Perturbation":
+        """The perturbation a trial row records (:meth:`row_fields`)."""
+        return cls(tuple(row["gripper_dx"]), tuple(row["gripper_dr"]), row["object_dx"],
+                   row["object_dy"], row["object_dyaw"], row["mu"])
+
 
 def draw(settings, seed: int) -> Perturbation:
     """The perturbation of the trial with ``seed`` under the noise sigmas of ``settings``

@@ -150,6 +150,23 @@ def test_the_calibration_set_covers_every_p_f_bin_under_noise(campaign):
     assert all(0 <= float(r["p_s"]) <= 1 and float(r["force_closure"]) in (0.0, 1.0)
                and float(r["epsilon"]) >= 0 for r in rates)
     assert "## Comparators" in text and (campaign["report"] / "comparators.csv").is_file()
+    # P_S's verdict on every trial, at its own drawn noise, against how it ended
+    groups = [comparators, *m["calibration"]["comparators"]["methods"].values()]
+    for group in groups:
+        v = group["verdicts"]
+        assert v["trials"] == group["trials"]
+        assert sum(sum(c.values()) for c in v["counts"].values()) == v["trials"]
+        assert sum(c["lifted"] for c in v["counts"].values()) == group["successes"]
+        assert v["agreement"]["lo"] <= v["agreement"]["value"] == v["agreed"] / v["trials"]
+    assert sum(g["verdicts"]["agreed"] for g in groups[1:]) == comparators["verdicts"]["agreed"]
+    assert f"the model agrees on {comparators['verdicts']['agreed']} of" in text
+    # the verdicts follow the physics trial by trial (with the nominal grasps instead of the
+    # executed ones, every verdict would be a success: all planned grasps are free): most
+    # trials it calls successes lift, most it sees hit the part itself collide in the approach
+    counts = comparators["verdicts"]["counts"]
+    said_success, said_hit = sum(counts["success"].values()), sum(counts["collision_part"].values())
+    assert said_success >= 5 and counts["success"]["lifted"] >= 0.75 * said_success, counts
+    assert said_hit >= 5 and counts["collision_part"]["approach_collision_part"] >= 0.75 * said_hit
 
 
 def test_figure6_series_follow_the_nested_labels_and_tau(campaign):

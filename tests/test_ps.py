@@ -21,11 +21,14 @@ from planner.service.params import MARGIN_COST
 from planner.service.plan import BLOCK, PlanParams, _candidates, plan_grasps
 from planner.service.quality import characteristic_length, ferrari_canny
 from planner.service.rays import RayScene
+from planner.rotations import axis_angle_matrix
 from planner.service.robustness import (
+    VERDICTS,
     RobustnessParams,
     close_jaws,
     force_closure,
     probability_success,
+    sample_verdicts,
 )
 from tests.conftest import REPO, shared_path
 from tests.helpers import assert_user_error, run_cli
@@ -146,6 +149,49 @@ def test_zero_noise_p_s_is_the_nominal_check(bracket):
     np.testing.assert_array_equal(p_s, (free & closed).astype(float))
     np.testing.assert_array_equal(p_f, closed.astype(float))
 
+
+
+def test_p_s_verdicts_at_the_planned_frames_are_zero_noise_p_s(bracket):
+    """sample_verdicts (P_S's sample test at given gripper poses, the model's verdict on a
+    physics trial) at the planner's own frames: success exactly where zero-noise P_S is 1, no
+    closure where the gripper is free and P_F is 0, and the checker's kind of collision."""
+    package, centers, axes, widths = bracket
+    p_f, p_s, (scene, checker, pose) = _bracket_ps(bracket, QUIET, 0)
+    _, _, frames, slide = checker.grasp_frames(centers, axes, widths, pose)
+    codes = sample_verdicts(scene, package.roles, checker, frames, slide, widths,
+                            np.full(len(widths), QUIET.mu), pose)
+    hit = checker.check(frames, widths, pose)
+    np.testing.assert_array_equal(codes == 0, p_s == 1.0)
+    np.testing.assert_array_equal(codes == 1, hit.free & (p_f == 0.0))
+    np.testing.assert_array_equal(codes == 3, hit.table_collision | hit.from_below)
+    np.testing.assert_array_equal(codes >= 2, ~hit.free)
+    assert {0, 2, 3} <= set(codes.tolist())  # the candidates close; some hit part or table
+
+
+def test_p_s_verdicts_say_what_stops_a_moved_gripper():
+    """The block's grasp, the gripper moved as an execution could move it: 2 mm towards a
+    wall 1 mm beyond finger 2, 25 mm down (fingertips 4 mm into the table), turned 5 degrees
+    about the approach (outside a friction cone of 0.05, inside one of 0.5)."""
+    def verdict(block, T, mu=QUIET.mu):
+        mesh, scene, roles = block
+        checker = CollisionChecker(mesh.vertices, mesh.faces, GRIPPER)
+        return VERDICTS[sample_verdicts(scene, roles, checker, T[None], [0.0], WIDTH, [mu],
+                                        UPRIGHT)[0]]
+
+    wall, block = _block(wall_gap=0.001), _block()
+    checker = CollisionChecker(block[0].vertices, block[0].faces, GRIPPER)
+    _, _, frames, slide = checker.grasp_frames(CENTER, AXIS, WIDTH, UPRIGHT)
+    T = frames[0]
+    assert slide[0] == 0.0
+    assert verdict(wall, T) == verdict(block, T) == "success"
+    toward, down, turned = T.copy(), T.copy(), T.copy()
+    toward[:3, 3] += [0.0, 0.002, 0.0]
+    assert verdict(wall, toward) == "collision_part" and verdict(block, toward) == "success"
+    down[:3, 3] -= [0.0, 0.0, 0.025]
+    assert verdict(block, down) == "collision_table"
+    turned[:3, :3] = axis_angle_matrix(np.array([0.0, 0.0, 1.0]), np.radians(5.0)) @ T[:3, :3]
+    assert verdict(block, turned, mu=0.05) == "no_closure"
+    assert verdict(block, turned, mu=0.5) == "success"
 
 def test_zero_noise_robust_epsilon_is_the_nominal_epsilon(bracket):
     """With every sigma 0 each sample is the nominal grasp: E_S is the Ferrari-Canny epsilon of

@@ -21,6 +21,7 @@ import pytest
 import trimesh
 
 import sim.body
+import sim.perturbation
 from grippers import load_gripper
 from planner.errors import PpgpError
 from planner.jsonio import to_jsonable
@@ -309,6 +310,29 @@ def test_a_resting_part_is_moved_in_the_plane_and_never_tilted(box_body, resting
         assert _angle(T_rest[:3, :3], T[:3, :3]) == pytest.approx(abs(drawn.object_dyaw),
                                                                   abs=2e-3)
 
+
+
+def test_the_gripper_in_the_resting_part_frame_is_the_one_the_physics_executes(box_body,
+                                                                               resting):
+    """Perturbation.gripper_in_part (what P_S's verdict on a trial tests) is the executed
+    gripper seen from the part as PyBullet holds both at the pre-grasp, for a row's recorded
+    perturbation with gripper and object noise."""
+    grasp = _grasp([0, 0, 0], _across(resting), 0.04, resting)
+    settled = settle_pose(box_body, resting, SETTINGS)
+    T_rest = np.array(settled["T_table_part"])
+    T_pg = np.array(grasp["T_part_gripper"])
+    both = TrialSettings(gripper_translation_sigma=0.004, gripper_rotation_sigma=0.1,
+                         object_translation_sigma=0.01, object_rotation_sigma=0.3, mu_sigma=0.1)
+    for seed in range(3):
+        drawn = draw(both, seed)
+        recorded = sim.perturbation.Perturbation.of_row(json.loads(json.dumps(drawn.row_fields())))
+        assert recorded == drawn
+        scene = pregrasp_scene(box_body, FRANKA, settled, T_pg, drawn, 0.04, both)
+        T_hand = scene.hand.pose()
+        T_hand[:3, 3] += both.approach_distance * T_hand[:3, 2]  # at the grasp
+        seen = np.linalg.solve(scene.world.pose(scene.part), T_hand)
+        np.testing.assert_allclose(recorded.gripper_in_part(T_rest, T_pg), seen, atol=1e-5)
+        assert np.linalg.norm(seen[:3, 3] - T_pg[:3, 3]) > 1e-3  # it did move
 
 def test_a_tug_of_k_0_is_no_tug(box_body, resting):
     grasp = _grasp([0.01, 0, 0], _across(resting), 0.04, resting)

@@ -382,6 +382,38 @@ def probability_success(scene: RayScene, roles: np.ndarray, checker, centers: np
     return (p_f, p_s) if length is None else (p_f, p_s, e_s)
 
 
+VERDICTS = ("success", "no_closure", "collision_part", "collision_table")
+"""The outcomes of P_S's test of one sample (:func:`sample_verdicts`), in code order."""
+
+
+def sample_verdicts(scene: RayScene, roles: np.ndarray, checker, T_part_gripper: np.ndarray,
+                    slides: np.ndarray, widths: np.ndarray, mu: np.ndarray,
+                    T_table_part: np.ndarray) -> np.ndarray:
+    """P_S's test of one sample (module docstring), at given gripper poses instead of drawn
+    ones: what the planner's model says of each executed grasp of a physics trial.
+
+    scene, roles, checker : as :func:`probability_success`
+    T_part_gripper : (m, 4, 4) float, the gripper frames in the frame of the part where it
+        rests (m; the frame origin ``slide`` behind the contact line, as grasps.json's)
+    slides : (m,) float, m; widths : (m,) float, m (the jaws open to the checker's opening)
+    mu : (m,) float, the friction coefficient of each
+    T_table_part : (4, 4) float, the stable pose (the table plane in the part frame)
+    returns (m,) int8 codes into :data:`VERDICTS`: 3 ``collision_table`` where the checker
+        finds the swept boxes below the table or the approach from below it, 2
+        ``collision_part`` where they (grown by its margin) hit the masked mesh or lie inside
+        it, else 0 ``success`` where the jaws close in force closure on public surface, else 1
+        ``no_closure``
+    """
+    T = np.asarray(T_part_gripper, dtype=np.float64).reshape(-1, 4, 4)
+    y, w, o = (np.ascontiguousarray(T[:, :3, k].T) for k in (1, 2, 3))
+    contact_line = o + np.asarray(slides, dtype=np.float64).reshape(-1) * w
+    closed = _successes(scene, _public(scene, roles), contact_line, y,
+                        np.asarray(mu, dtype=np.float64).reshape(-1), checker.gripper.max_opening)
+    hit = checker.check(T, widths, T_table_part)
+    table = hit.table_collision | hit.from_below
+    part = hit.mesh_collision | hit.inside | hit.too_wide
+    return np.select([table, part, closed], [3, 2, 0], default=1).astype(np.int8)
+
 def _sample_epsilon(scene: RayScene, x: np.ndarray, u: np.ndarray, mu: np.ndarray,
                     max_opening: float, length: float) -> np.ndarray:
     """(m,) the Ferrari-Canny epsilon of samples that close in force closure: the jaws closed

@@ -25,6 +25,12 @@ others; :func:`planner.service.robustness.probability_success`) from the same
 with (the trial rows' ``noise``), on the same package, gripper and clearance margin, seeded by
 (run seed, :data:`EXECUTION_STREAM`, pose, method).
 
+:func:`trial_verdicts` gives each trial P_S's verdict on it: P_S's test of one sample at the
+trial's own recorded noise (the executed gripper seen from where the part rests), on the same
+package, and :func:`verdict_table` tabulates the verdicts against how the trials ended (one
+:data:`TRIAL_VERDICTS` row per verdict, one :data:`PHYSICS` column per ending): what separates
+the planner's model from the physics, trial by trial.
+
 :func:`comparator_metrics` scores each against the trials (metrics.json
 ``calibration.comparators``): per score the AUC pooled, within part and per part, with the
 cluster-bootstrap intervals of :func:`sim.evaluation.calibration.calibration_report` (the
@@ -45,10 +51,12 @@ from planner.service.collision import CollisionChecker
 from planner.service.params import RobustnessParams
 from planner.service.quality import characteristic_length, ferrari_canny
 from planner.service.rays import RayScene
-from planner.service.robustness import force_closure, probability_success
+from planner.service.robustness import (VERDICTS, force_closure, probability_success,
+                                        sample_verdicts)
 from sim.evaluation.calibration import calibration_report, paired_auc_difference
 from sim.evaluation.calibration_set import REPORT_STREAM, method_code
-from sim.perturbation import PLAN_SIGMAS
+from sim.perturbation import PLAN_SIGMAS, Perturbation
+from sim.stats import wilson_interval
 
 EXECUTION_SCORES = ("p_f_exec", "p_s_exec", "e_s_exec")
 """P_F, P_S and the robust epsilon E_S at the execution noise (:func:`execution_scores`)."""
@@ -160,6 +168,89 @@ def execution_scores(package: UploadPackage, gripper: ParallelJawGripper, plan: 
     return scores
 
 
+PHYSICS = ("lifted", "approach_collision_part", "approach_collision_table", "other_failure")
+"""How a trial ended, as the verdicts are tabulated against it: lifted (``success``), the two
+approach collisions, and any other failure (missed, slipped, dropped, an unstable pose)."""
+
+
+TRIAL_VERDICTS = ("success", "no_closure", "within_margin", "collision_part",
+                  "collision_table")
+"""P_S's verdicts on a trial (:func:`trial_verdicts`): those of
+:data:`planner.service.robustness.VERDICTS`, with ``within_margin`` for a part collision that
+only the clearance margin makes (free at margin 0)."""
+
+
+def trial_verdicts(package: UploadPackage, gripper: ParallelJawGripper, plan: dict, grasps,
+                   rows) -> list[str]:
+    """What P_S's test of one sample says of each physics trial of ``rows`` (calibration rows
+    of the grasps of ``grasps``, planned by ``plan`` on ``package``), at the trial's own drawn
+    execution noise: one of :data:`TRIAL_VERDICTS` per row, in row order (``within_margin``
+    where the swept boxes hit the masked mesh at the pose's clearance margin and not at 0).
+
+    A trial's gripper in the frame of the part where it rests is the simulator's own
+    (:meth:`sim.perturbation.Perturbation.gripper_in_part` of the row's recorded
+    perturbation), with the plan's stable pose for ``T_rest`` (the settled pose differs from
+    it by a fraction of a degree). The poses are built per trial (a few 4 x 4 products,
+    microseconds each, by the simulator's own functions, so that the model sees what the
+    physics executed) and tested together per stable pose
+    (:func:`planner.service.robustness.sample_verdicts`), with the checker the plan used for
+    the pose (its clearance margin) and the trial's friction."""
+    index = {(pose["pose_id"], g["id"]): g for pose, chosen, _ in _chosen_poses(grasps)
+             for g in chosen}
+    poses = {pose["pose_id"]: pose for pose in grasps.poses}
+    scene = RayScene(package.vertices, package.faces)
+    verdicts = [""] * len(rows)
+    for pose_id in sorted({r["pose_id"] for r in rows}):
+        pose = poses[pose_id]
+        T_rest = np.asarray(pose["T_table_part"], dtype=np.float64)
+        which = [k for k, r in enumerate(rows) if r["pose_id"] == pose_id]
+        chosen = [index[(pose_id, rows[k]["grasp_id"])] for k in which]
+        frames = np.array([Perturbation.of_row(rows[k]).gripper_in_part(T_rest,
+                                                                       g["T_part_gripper"])
+                           for k, g in zip(which, chosen)])
+        slides = np.array([g.get("slide", 0.0) for g in chosen])
+        widths = np.array([g["width"] for g in chosen])
+        mu = np.array([rows[k]["mu"] for k in which])
+        checker = plan_checker(package, gripper, plan["parameters"], pose)
+        names = np.array(VERDICTS, dtype=object)[sample_verdicts(
+            scene, package.roles, checker, frames, slides, widths, mu, T_rest)]
+        near = np.flatnonzero(names == "collision_part")
+        if checker.margin > 0 and len(near):  # does the part itself stop it, or the margin?
+            exact = plan_checker(package, gripper, plan["parameters"],
+                                 {**pose, "clearance_margin": 0.0})
+            again = sample_verdicts(scene, package.roles, exact, frames[near], slides[near],
+                                    widths[near], mu[near], T_rest)
+            names[near[again != VERDICTS.index("collision_part")]] = "within_margin"
+        for j, k in enumerate(which):
+            verdicts[k] = str(names[j])
+    return verdicts
+
+
+def _physics(outcome: str) -> str:
+    return outcome if outcome in PHYSICS[1:3] else ("lifted" if outcome == "success"
+                                                     else "other_failure")
+
+
+def verdict_table(rows) -> dict | None:
+    """metrics.json ``verdicts`` of a comparator group: ``{"counts": {verdict: {physics:
+    trials}}, "agreed": trials, "trials", "agreement": {"value", "lo", "hi"}}`` over rows with
+    a ``model`` verdict (:func:`trial_verdicts`; :data:`TRIAL_VERDICTS` x :data:`PHYSICS`); the
+    model agrees with a trial when it says ``success`` and the part lifted, or anything else and it
+    did not (Wilson 95 % interval over trials). None when no row has a verdict (a metrics.json
+    of before)."""
+    judged = [r for r in rows if r.get("model")]
+    if not judged:
+        return None
+    counts = {v: {o: 0 for o in PHYSICS} for v in TRIAL_VERDICTS}
+    for r in judged:
+        counts[r["model"]][_physics(r["outcome"])] += 1
+    agreed = counts["success"]["lifted"] + sum(
+        n for v in TRIAL_VERDICTS[1:] for o, n in counts[v].items() if o != "lifted")
+    lo, hi = wilson_interval(agreed, len(judged))
+    return {"counts": counts, "agreed": agreed, "trials": len(judged),
+            "agreement": {"value": agreed / len(judged), "lo": float(lo), "hi": float(hi)}}
+
+
 def _score_report(report: dict) -> dict:
     return {**{key: report[key] for key in KEPT},
             "per_part": [{"part": p["part"], "auc": p["auc"]} for p in report["per_part"]]}
@@ -179,10 +270,12 @@ def _group(rows, seed: int, stream: int) -> dict:
     scores = {name: _score_report(calibration_report(values[name], outcome, part, grasp, rng(),
                                                      probability=name in PROBABILITIES))
               for name in SCORES}
+    verdicts = verdict_table(counted)
     return {"trials": len(counted), "successes": int(outcome.sum()), "scores": scores,
             **{gain: paired_auc_difference(values[base], values[score], outcome, part, grasp,
                                            rng())
-               for gain, (base, score) in GAINS.items()}}
+               for gain, (base, score) in GAINS.items()},
+            **({} if verdicts is None else {"verdicts": verdicts})}
 
 
 def comparator_metrics(rows, methods, seed: int) -> dict:
@@ -192,9 +285,9 @@ def comparator_metrics(rows, methods, seed: int) -> dict:
     ``sim_error`` trials left out). A group is ``{"trials", "successes", "scores": {name:
     {"auc", "auc_within_part", "spearman": {"value", "lo", "hi"[, "ceiling"]}, "per_part":
     [{"part", "auc"}]}}, "ps_minus_pf": paired_auc_difference(p_f, p_s), "ps_minus_pf_exec":
-    the same of p_f_exec and p_s_exec, "es_minus_ps_exec": of p_s_exec and e_s_exec}``; the
-    ceiling (a perfect predictor's value on the same
-    set) only for the probabilities."""
+    the same of p_f_exec and p_s_exec, "es_minus_ps_exec": of p_s_exec and e_s_exec,
+    "verdicts": :func:`verdict_table` (where the rows have verdicts)}``; the ceiling (a perfect
+    predictor's value on the same set) only for the probabilities."""
     return {"scores": list(SCORES), "pooled": _group(rows, seed, 0),
             "methods": {m: _group([r for r in rows if r["method"] == m], seed, k + 1)
                         for k, m in enumerate(methods)}}

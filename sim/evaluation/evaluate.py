@@ -87,7 +87,8 @@ from planner.service.plan import PlanParams, plan_grasps
 from sim.evaluation.calibration_set import RATE_FIELDS, calibration_metrics, grasp_rate_rows, select
 from sim.evaluation.calibration_figure import reliability_report_png
 from sim.evaluation.campaign import QUASI_STATIC, Campaign, PartEntry, Settings
-from sim.evaluation.comparators import comparator_metrics, execution_scores, grasp_scores
+from sim.evaluation.comparators import (comparator_metrics, execution_scores, grasp_scores,
+                                        trial_verdicts)
 from sim.evaluation.executable import (
     GraspArrays,
     at_tau,
@@ -520,8 +521,9 @@ class _PartEvaluation:
         """The calibration set's trial rows of ``method`` (module docstring, step 5), each with
         ``method`` and the comparator scores ``force_closure``, ``epsilon``, ``p_s``
         (:func:`sim.evaluation.comparators.grasp_scores`), ``p_f_exec``, ``p_s_exec`` and
-        ``e_s_exec`` (:func:`~sim.evaluation.comparators.execution_scores`), in pose, grasp,
-        repeat order;
+        ``e_s_exec`` (:func:`~sim.evaluation.comparators.execution_scores`) and ``model``, P_S's
+        verdict on the trial (:func:`~sim.evaluation.comparators.trial_verdicts`), in pose,
+        grasp, repeat order;
         simulated into ``<method>.calibration.trials.jsonl`` (resumed)."""
         s = self.settings
         labels = None if method == UNMASKED else self.labels[0]
@@ -552,9 +554,13 @@ class _PartEvaluation:
         rows.sort(key=lambda r: (r["pose_id"], r["grasp_id"], r["repeat"]))
         scores = self._scores[method]
         executed = self._execution_scores(method, rows)
+        labels = None if method == UNMASKED else self.labels[0]
+        verdicts = trial_verdicts(self.package(method, labels), self.gripper,
+                                  self._tau0_plans[method], chosen, rows)
         return [{**r, "part": self.entry.name, "method": method,
                  **scores[(r["pose_id"], r["grasp_id"])],
-                 **executed[(r["pose_id"], r["grasp_id"])]} for r in rows]
+                 **executed[(r["pose_id"], r["grasp_id"])], "model": verdict}
+                for r, verdict in zip(rows, verdicts)]
 
     def _execution_scores(self, method: str, rows: list[dict]) -> dict:
         """P_F and P_S of the calibration set of ``method`` at the noise its trials ``rows``

@@ -438,6 +438,34 @@ GAIN_NAMES = {"ps_minus_pf": ("p_s - p_f", "P_S - P_F"),
               "ps_minus_pf_exec": ("p_s_exec - p_f_exec", "P_S - P_F at the execution noise"),
               "es_minus_ps_exec": ("e_s_exec - p_s_exec", "E_S - P_S at the execution noise")}
 """The paired gains of metrics.json ``calibration.comparators``: (CSV name, report name)."""
+VERDICT_NAMES = {"success": "lifts (force closure, free approach)",
+                 "no_closure": "no force closure",
+                 "within_margin": "collides within the clearance margin only",
+                 "collision_part": "collides with the part",
+                 "collision_table": "collides with the table"}
+"""How the report names P_S's verdicts on the trials (metrics.json ``verdicts``)."""
+PHYSICS_NAMES = ("lifted", "approach collision, part", "approach collision, table",
+                 "other failure")
+"""The report's columns of the verdict table (:data:`sim.evaluation.comparators.PHYSICS`)."""
+
+
+def _verdict_blocks(groups: list[tuple[str, dict]]) -> list[_Block]:
+    """The table of P_S's verdicts against the trials' outcomes, per method group, and the
+    agreement (none for a metrics.json of before)."""
+    judged = [(name, g["verdicts"]) for name, g in groups if g.get("verdicts")]
+    if not judged:
+        return []
+    rows = [[name if k == 0 else "", VERDICT_NAMES[verdict],
+             *(str(n) for n in counts.values()),
+             _with_ceiling(v["agreement"]) if k == 0 else ""]
+            for name, v in judged for k, (verdict, counts) in enumerate(v["counts"].items())]
+    pooled = judged[0][1]
+    return [f"P_S's test of one sample at each trial's own drawn noise (the executed gripper "
+            f"seen from where the part rests, on the package, with the plan's clearance "
+            f"margin), against how the trial ended: the model agrees on {pooled['agreed']} of "
+            f"{pooled['trials']} trials. What separates the model from the physics is in the "
+            f"off-diagonal cells.",
+            _Table(["methods", "P_S's test says", *PHYSICS_NAMES, "agreement"], rows)]
 
 
 def _comparators_csv(comparators: dict, points: list[tuple[str, dict]]) -> str:
@@ -506,7 +534,7 @@ def _comparators_section(comparators: dict, sensitivity: dict | None) -> list[_B
               "and P_S only) is what a perfect predictor would reach on the same set.", table,
               "The paired gains of P_S over P_F, and of E_S over P_S (the AUC difference on "
               "each of the same resamples):", gains,
-              "AUC within each part (all methods):", per_part]
+              "AUC within each part (all methods):", per_part, *_verdict_blocks(groups)]
     settings = sensitivity["baseline"]["settings"] if sensitivity else {}
     for point in _scored_points(sensitivity):
         c = point["comparators"]["pooled"]
@@ -519,7 +547,8 @@ def _comparators_section(comparators: dict, sensitivity: dict | None) -> list[_B
                            for score, r in c["scores"].items()]
                           + [[title, _with_ceiling(c[gain]["auc"]),
                               _with_ceiling(c[gain]["auc_within_part"]), ""]
-                             for gain, title in _gains(c)])]
+                             for gain, title in _gains(c)]),
+                   *_verdict_blocks([("all methods", c)])]
     return blocks
 
 
