@@ -16,7 +16,10 @@ margin of every plan (default: the planner's). ``--coverage`` masks every shared
 part with a box label over the first third of its longest axis with each method and plans all
 poses at ``--n`` grasps (default 1,000), printing how many grasps each returns (in all poses,
 in the most probable one, and how many of them slid along the pads); ``--parts NAME ...``
-restricts it to those shared parts.
+restricts it to those shared parts. ``--simulate K --out DIR`` then tries the K best grasps of
+each package's most probable pose on the TRUE part in PyBullet (``ppgp simulate``'s trial:
+nominal execution, lift, hold and tugs; logs ``DIR/PART.METHOD.trials.jsonl``, resumed) and
+prints how many lifted, and at the end the packages whose top-pose grasps all failed.
 """
 
 from __future__ import annotations
@@ -47,6 +50,8 @@ from planner.service.robustness import (
     probability_success,
 )
 from planner.service.subdivide import subdivide
+from sim.body import DEFAULT_DENSITY
+from sim.simulate import simulate
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "parts"
 SPEED_SHARED = ["gello_franka_l6", "odri_frame_connector", "so101_upper_arm", "tm_featuretype",
@@ -61,6 +66,19 @@ def shared_files() -> dict[str, Path]:
 def package_of(part, private, method):
     poses = part_stable_poses(part)
     return build_package(part, mask_part(part, private, method), poses)
+
+
+DENSITY = {"tm_dowel_pin": 7850.0}
+"""kg/m^3 of the shared parts whose default density misrepresents them in physics: the steel
+dowel pin weighs 0.33 g at 1200 and the fingers pass through it (campaigns/catalogue.toml)."""
+
+
+def lifted_top_pose(part, document: dict, k: int, log: Path) -> tuple[int, int]:
+    """(lifted, trials) of the ``k`` best grasps of ``document``'s most probable pose (its
+    first) on the TRUE ``part``, logged to ``log`` (resumed)."""
+    top = {**document, "poses": document["poses"][:1]}
+    run = simulate(part, top, log, max_grasps=k, density=DENSITY.get(part.name, DEFAULT_DENSITY))
+    return sum(r["outcome"] == "success" for r in run.rows), len(run.rows)
 
 
 def peak_mb() -> float:
@@ -145,8 +163,9 @@ def speed_table(gripper, margin, ps_workers) -> None:
           f"{max(ps_seconds):.2f} s; peak memory {peak_mb():.0f} MB")
 
 
-def coverage_run(gripper, n: int, margin: float, parts: list[str] | None) -> None:
-    empty = 0
+def coverage_run(gripper, n: int, margin: float, parts: list[str] | None, simulate_k: int = 0,
+                 out: Path | None = None) -> None:
+    empty, failed = 0, []
     files = shared_files()
     unknown = sorted(set(parts or []) - set(files))
     if unknown:
@@ -165,8 +184,17 @@ def coverage_run(gripper, n: int, margin: float, parts: list[str] | None) -> Non
             slid = sum(g["slide"] > 0 for p in document["poses"] for g in p["grasps"])
             row.append(f"{method} {sum(counts):6d} (top {counts[0]:4d}, slid {slid:5d}) in "
                        f"{time.perf_counter() - start:5.1f} s")
-        print(f"{name:30s} " + "  ".join(row))
+            if simulate_k and counts[0]:
+                lifted, tried = lifted_top_pose(part, document, simulate_k,
+                                                out / f"{name}.{method}.trials.jsonl")
+                row.append(f"lifted {lifted}/{tried}")
+                if lifted == 0:
+                    failed.append(f"{name} {method}")
+        print(f"{name:30s} " + "  ".join(row), flush=True)
     print(f"packages with no grasp at all: {empty}")
+    if simulate_k:
+        print(f"packages whose top-pose grasps all failed: {len(failed)} "
+              f"{', '.join(failed)}")
 
 
 def main() -> None:
@@ -178,10 +206,17 @@ def main() -> None:
     parser.add_argument("--ps-workers", type=int, default=2)
     parser.add_argument("--parts", nargs="+", metavar="NAME",
                         help="--coverage on these shared parts only (MANIFEST.tsv names)")
+    parser.add_argument("--simulate", type=int, default=0, metavar="K",
+                        help="--coverage: simulate the K best grasps of each top pose")
+    parser.add_argument("--out", type=Path, help="--simulate: folder of the trial logs")
     args = parser.parse_args()
     gripper = load_gripper(args.gripper)
+    if args.simulate and args.out is None:
+        parser.error("--simulate needs --out DIR")
     if args.coverage:
-        coverage_run(gripper, args.n, args.margin, args.parts)
+        if args.out:
+            args.out.mkdir(parents=True, exist_ok=True)
+        coverage_run(gripper, args.n, args.margin, args.parts, args.simulate, args.out)
     else:
         speed_table(gripper, args.margin, args.ps_workers)
 
