@@ -17,9 +17,10 @@ part with a box label over the first third of its longest axis with each method 
 poses at ``--n`` grasps (default 1,000), printing how many grasps each returns (in all poses,
 in the most probable one, and how many of them slid along the pads); ``--parts NAME ...``
 restricts it to those shared parts. ``--simulate K --out DIR`` then tries the K best grasps of
-each package's most probable pose on the TRUE part in PyBullet (``ppgp simulate``'s trial:
-nominal execution, lift, hold and tugs; logs ``DIR/PART.METHOD.trials.jsonl``, resumed) and
-prints how many lifted, and at the end the packages whose top-pose grasps all failed.
+each package's most probable pose on the TRUE part in PyBullet (``ppgp simulate``'s trial as
+the evaluation's Table I runs it: nominal execution, lift and hold, no tugs; logs
+``DIR/PART.METHOD.trials.jsonl``, resumed) and prints how many lifted, and at the end the
+packages whose top-pose grasps all failed.
 """
 
 from __future__ import annotations
@@ -75,9 +76,10 @@ dowel pin weighs 0.33 g at 1200 and the fingers pass through it (campaigns/catal
 
 def lifted_top_pose(part, document: dict, k: int, log: Path) -> tuple[int, int]:
     """(lifted, trials) of the ``k`` best grasps of ``document``'s most probable pose (its
-    first) on the TRUE ``part``, logged to ``log`` (resumed)."""
+    first) on the TRUE ``part``, lifted and held without tugs, logged to ``log`` (resumed)."""
     top = {**document, "poses": document["poses"][:1]}
-    run = simulate(part, top, log, max_grasps=k, density=DENSITY.get(part.name, DEFAULT_DENSITY))
+    run = simulate(part, top, log, max_grasps=k, tug_k=0.0,
+                   density=DENSITY.get(part.name, DEFAULT_DENSITY))
     return sum(r["outcome"] == "success" for r in run.rows), len(run.rows)
 
 

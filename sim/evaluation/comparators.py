@@ -235,9 +235,8 @@ def verdict_table(rows) -> dict | None:
     """metrics.json ``verdicts`` of a comparator group: ``{"counts": {verdict: {physics:
     trials}}, "agreed": trials, "trials", "agreement": {"value", "lo", "hi"}}`` over rows with
     a ``model`` verdict (:func:`trial_verdicts`; :data:`TRIAL_VERDICTS` x :data:`PHYSICS`); the
-    model agrees with a trial when it says ``success`` and the part lifted, or anything else and it
-    did not (Wilson 95 % interval over trials). None when no row has a verdict (a metrics.json
-    of before)."""
+    model agrees with a trial when it says ``success`` and the part lifted, or anything else
+    and it did not (Wilson 95 % interval over trials). None when no row has a verdict."""
     judged = [r for r in rows if r.get("model")]
     if not judged:
         return None
