@@ -18,6 +18,8 @@ pooled and within part, of the plan's own P_F, of P_F, P_S and E_S at the execut
 and the paired gains of P_S over P_F and of E_S over P_S at that noise, with the
 cluster-bootstrap intervals of
 :func:`sim.evaluation.calibration.calibration_report` (1,000 resamples, 95 %).
+``--margin-zero`` also scores P_S with each pose's clearance margin set to 0 (the same samples:
+what P_S would rank without the margin in its sampled grippers) and its paired gain over P_S.
 """
 
 from __future__ import annotations
@@ -41,17 +43,19 @@ def _rows(path: Path) -> list[dict]:
     return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
 
 
-def _scores(folder: Path, method: str, rows: list[dict], samples: int, seed: int) -> dict:
+def _scores(folder: Path, method: str, rows: list[dict], samples: int, seed: int,
+            margin_zero: bool = False) -> dict:
     """{(pose_id, grasp_id): {"p_f_exec", "p_s_exec", "e_s_exec"}} at the noise of ``rows``
     (one execution, one noise): :func:`sim.evaluation.comparators.execution_scores`, as
-    ``ppgp evaluate``."""
+    ``ppgp evaluate``; with ``margin_zero`` at clearance margin 0 in every pose."""
     path = folder / f"tau0.{method}.grasps.json"
     plan, grasps = json.loads(path.read_text()), read_grasps(path)
     wanted = defaultdict(set)
     for r in rows:
         wanted[r["pose_id"]].add(r["grasp_id"])
     chosen = tuple({**pose, "grasps": [g for g in pose["grasps"]
-                                        if g["id"] in wanted[pose["pose_id"]]]}
+                                        if g["id"] in wanted[pose["pose_id"]]],
+                    **({"clearance_margin": 0.0} if margin_zero else {})}
                    for pose in grasps.poses)
     return execution_scores(read_package(folder / f"{method}.ppgp"),
                             ParallelJawGripper.from_dict(plan["gripper"]), plan,
@@ -69,7 +73,11 @@ def main() -> None:
     parser.add_argument("run", type=Path, help="the -o folder of a finished ppgp evaluate")
     parser.add_argument("--samples", type=int, default=100)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--margin-zero", action="store_true",
+                        help="also score P_S with the clearance margin at 0")
     args = parser.parse_args()
+    keys = ("plan_p_f", "p_f", "p_s", "e_s") + (("p_s0",) if args.margin_zero else ())
+    gains = (("p_f", "p_s"), ("p_s", "e_s")) + ((("p_s", "p_s0"),) if args.margin_zero else ())
     executions = defaultdict(list)  # name: trial rows with part, method and the four scores
     for folder in sorted((args.run / "work").iterdir()):
         for log in sorted(folder.glob("*.calibration.trials.jsonl")):
@@ -82,12 +90,16 @@ def main() -> None:
                 if not rows:
                     continue
                 scores = _scores(folder, method, rows, args.samples, args.seed)
+                zero = (_scores(folder, method, rows, args.samples, args.seed, True)
+                        if args.margin_zero else {})
                 for r in rows:
-                    score = scores[(r["pose_id"], r["grasp_id"])]
+                    key = (r["pose_id"], r["grasp_id"])
+                    score = scores[key]
                     executions[name].append({"part": folder.name, "method": method,
                                              "grasp": f"{method}/{r['pose_id']}/{r['grasp_id']}",
                                              "plan_p_f": r["p_f"], "p_f": score["p_f_exec"],
                                              "p_s": score["p_s_exec"], "e_s": score["e_s_exec"],
+                                             **({"p_s0": zero[key]["p_s_exec"]} if zero else {}),
                                              "success": r["outcome"] == "success"})
         print(f"scored {folder.name}", flush=True)
     for name, rows in executions.items():
@@ -99,13 +111,13 @@ def main() -> None:
             return np.random.default_rng([args.seed, 17])
 
         print(f"\n{name}: {len(rows)} trials, lift rate {outcome.mean():.3f}")
-        for key in ("plan_p_f", "p_f", "p_s", "e_s"):
+        for key in keys:
             values = np.array([r[key] for r in rows])
             report = calibration_report(values, outcome, part, grasp, rng(),
                                         probability=key != "e_s")
             print(f"  {key:9s} AUC {_auc(report, 'auc')}, within part "
                   f"{_auc(report, 'auc_within_part')}")
-        for base, key in (("p_f", "p_s"), ("p_s", "e_s")):
+        for base, key in gains:
             gain = paired_auc_difference(np.array([r[base] for r in rows]),
                                          np.array([r[key] for r in rows]), outcome, part, grasp,
                                          rng())

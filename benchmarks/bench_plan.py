@@ -213,8 +213,8 @@ def main() -> None:
     parser.add_argument("--out", type=Path, help="--simulate: folder of the trial logs")
     args = parser.parse_args()
     gripper = load_gripper(args.gripper)
-    if args.simulate and args.out is None:
-        parser.error("--simulate needs --out DIR")
+    if args.simulate and not (args.coverage and args.out):
+        parser.error("--simulate needs --coverage and --out DIR")
     if args.coverage:
         if args.out:
             args.out.mkdir(parents=True, exist_ok=True)

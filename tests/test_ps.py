@@ -20,8 +20,8 @@ from planner.service.collision import CollisionChecker
 from planner.service.params import MARGIN_COST
 from planner.service.plan import BLOCK, PlanParams, _candidates, plan_grasps
 from planner.service.quality import characteristic_length, ferrari_canny
-from planner.service.rays import RayScene
 from planner.rotations import axis_angle_matrix
+from planner.service.rays import RayScene
 from planner.service.robustness import (
     VERDICTS,
     RobustnessParams,
@@ -150,7 +150,6 @@ def test_zero_noise_p_s_is_the_nominal_check(bracket):
     np.testing.assert_array_equal(p_f, closed.astype(float))
 
 
-
 def test_p_s_verdicts_at_the_planned_frames_are_zero_noise_p_s(bracket):
     """sample_verdicts (P_S's sample test at given gripper poses, the model's verdict on a
     physics trial) at the planner's own frames: success exactly where zero-noise P_S is 1, no
@@ -192,6 +191,7 @@ def test_p_s_verdicts_say_what_stops_a_moved_gripper():
     turned[:3, :3] = axis_angle_matrix(np.array([0.0, 0.0, 1.0]), np.radians(5.0)) @ T[:3, :3]
     assert verdict(block, turned, mu=0.05) == "no_closure"
     assert verdict(block, turned, mu=0.5) == "success"
+
 
 def test_zero_noise_robust_epsilon_is_the_nominal_epsilon(bracket):
     """With every sigma 0 each sample is the nominal grasp: E_S is the Ferrari-Canny epsilon of

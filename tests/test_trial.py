@@ -21,7 +21,6 @@ import pytest
 import trimesh
 
 import sim.body
-import sim.perturbation
 from grippers import load_gripper
 from planner.errors import PpgpError
 from planner.jsonio import to_jsonable
@@ -29,7 +28,7 @@ from planner.owner.part import load_part
 from planner.owner.stable_poses import compute_stable_poses
 from planner.service.gripper_pose import approach_for_pose, gripper_frames
 from sim.body import PartBody, load_part_body, prepare_part_body, read_manifest
-from sim.perturbation import draw
+from sim.perturbation import Perturbation, draw
 from sim.trial import TrialSettings, pregrasp_scene, run_trial, settle_pose
 from sim.trial_log import OUTCOMES
 
@@ -311,7 +310,6 @@ def test_a_resting_part_is_moved_in_the_plane_and_never_tilted(box_body, resting
                                                                   abs=2e-3)
 
 
-
 def test_the_gripper_in_the_resting_part_frame_is_the_one_the_physics_executes(box_body,
                                                                                resting):
     """Perturbation.gripper_in_part (what P_S's verdict on a trial tests) is the executed
@@ -325,7 +323,7 @@ def test_the_gripper_in_the_resting_part_frame_is_the_one_the_physics_executes(b
                          object_translation_sigma=0.01, object_rotation_sigma=0.3, mu_sigma=0.1)
     for seed in range(3):
         drawn = draw(both, seed)
-        recorded = sim.perturbation.Perturbation.of_row(json.loads(json.dumps(drawn.row_fields())))
+        recorded = Perturbation.of_row(json.loads(json.dumps(drawn.row_fields())))
         assert recorded == drawn
         scene = pregrasp_scene(box_body, FRANKA, settled, T_pg, drawn, 0.04, both)
         T_hand = scene.hand.pose()
@@ -333,6 +331,7 @@ def test_the_gripper_in_the_resting_part_frame_is_the_one_the_physics_executes(b
         seen = np.linalg.solve(scene.world.pose(scene.part), T_hand)
         np.testing.assert_allclose(recorded.gripper_in_part(T_rest, T_pg), seen, atol=1e-5)
         assert np.linalg.norm(seen[:3, 3] - T_pg[:3, 3]) > 1e-3  # it did move
+
 
 def test_a_tug_of_k_0_is_no_tug(box_body, resting):
     grasp = _grasp([0.01, 0, 0], _across(resting), 0.04, resting)

@@ -414,6 +414,7 @@ def sample_verdicts(scene: RayScene, roles: np.ndarray, checker, T_part_gripper:
     part = hit.mesh_collision | hit.inside | hit.too_wide
     return np.select([table, part, closed], [3, 2, 0], default=1).astype(np.int8)
 
+
 def _sample_epsilon(scene: RayScene, x: np.ndarray, u: np.ndarray, mu: np.ndarray,
                     max_opening: float, length: float) -> np.ndarray:
     """(m,) the Ferrari-Canny epsilon of samples that close in force closure: the jaws closed

@@ -227,8 +227,10 @@ def trial_verdicts(package: UploadPackage, gripper: ParallelJawGripper, plan: di
 
 
 def _physics(outcome: str) -> str:
-    return outcome if outcome in PHYSICS[1:3] else ("lifted" if outcome == "success"
-                                                     else "other_failure")
+    """The :data:`PHYSICS` column of a trial outcome."""
+    if outcome == "success":
+        return "lifted"
+    return outcome if outcome in PHYSICS else "other_failure"
 
 
 def verdict_table(rows) -> dict | None:

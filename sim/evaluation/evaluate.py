@@ -517,6 +517,11 @@ class _PartEvaluation:
         return {p["pose_id"] for p in doc["poses"]
                 if p["pose_id"] == self.top_pose or (low is not None and p["probability"] >= low)}
 
+    def calibration_package(self, method: str) -> UploadPackage:
+        """The package a calibration set of ``method`` is planned and scored on: the first
+        label's (the unmasked part's for the baseline)."""
+        return self.package(method, None if method == UNMASKED else self.labels[0])
+
     def calibration_set(self, method: str) -> list[dict]:
         """The calibration set's trial rows of ``method`` (module docstring, step 5), each with
         ``method`` and the comparator scores ``force_closure``, ``epsilon``, ``p_s``
@@ -526,17 +531,17 @@ class _PartEvaluation:
         grasp, repeat order;
         simulated into ``<method>.calibration.trials.jsonl`` (resumed)."""
         s = self.settings
-        labels = None if method == UNMASKED else self.labels[0]
-        doc, path, seconds = _plan(self.folder, f"{TAU0}.{method}", self.package(method, labels),
-                                   self.gripper, self.tau0_params(method), self.options)
+        package = self.calibration_package(method)
+        doc, path, seconds = _plan(self.folder, f"{TAU0}.{method}", package, self.gripper,
+                                   self.tau0_params(method), self.options)
         timing = self.seconds.setdefault(method, {})
         timing["calibration_plan"] = seconds
         self._chosen[method] = select(read_grasps(path), self.calibration_poses(doc),
                                       s.calibration_per_bin, s.calibration_bins,
                                       self.options.seed, method)
         self._tau0_plans[method] = doc
-        self._scores[method] = grasp_scores(self.package(method, labels), self.gripper, doc,
-                                            self._chosen[method], self.options.seed, method)
+        self._scores[method] = grasp_scores(package, self.gripper, doc, self._chosen[method],
+                                            self.options.seed, method)
         start = time.perf_counter()
         rows = self._set_rows(method, self.folder / f"{method}.calibration.trials.jsonl", {})
         timing["calibration_simulate"] = time.perf_counter() - start
@@ -554,8 +559,7 @@ class _PartEvaluation:
         rows.sort(key=lambda r: (r["pose_id"], r["grasp_id"], r["repeat"]))
         scores = self._scores[method]
         executed = self._execution_scores(method, rows)
-        labels = None if method == UNMASKED else self.labels[0]
-        verdicts = trial_verdicts(self.package(method, labels), self.gripper,
+        verdicts = trial_verdicts(self.calibration_package(method), self.gripper,
                                   self._tau0_plans[method], chosen, rows)
         return [{**r, "part": self.entry.name, "method": method,
                  **scores[(r["pose_id"], r["grasp_id"])],
@@ -568,8 +572,7 @@ class _PartEvaluation:
         execution), or nothing when there are no rows."""
         if not rows:
             return {}
-        labels = None if method == UNMASKED else self.labels[0]
-        return execution_scores(self.package(method, labels), self.gripper,
+        return execution_scores(self.calibration_package(method), self.gripper,
                                 self._tau0_plans[method], self._chosen[method],
                                 rows[0]["noise"], self.options.seed, method)
 

@@ -444,9 +444,10 @@ VERDICT_NAMES = {"success": "lifts (force closure, free approach)",
                  "collision_part": "collides with the part",
                  "collision_table": "collides with the table"}
 """How the report names P_S's verdicts on the trials (metrics.json ``verdicts``)."""
-PHYSICS_NAMES = ("lifted", "approach collision, part", "approach collision, table",
-                 "other failure")
-"""The report's columns of the verdict table (:data:`sim.evaluation.comparators.PHYSICS`)."""
+PHYSICS_NAMES = {"lifted": "lifted", "approach_collision_part": "approach collision, part",
+                 "approach_collision_table": "approach collision, table",
+                 "other_failure": "other failure"}
+"""How the report names the verdict table's columns (:data:`sim.evaluation.comparators.PHYSICS`)."""
 
 
 def _verdict_blocks(groups: list[tuple[str, dict]]) -> list[_Block]:
@@ -465,7 +466,9 @@ def _verdict_blocks(groups: list[tuple[str, dict]]) -> list[_Block]:
             f"margin), against how the trial ended: the model agrees on {pooled['agreed']} of "
             f"{pooled['trials']} trials. What separates the model from the physics is in the "
             f"off-diagonal cells.",
-            _Table(["methods", "P_S's test says", *PHYSICS_NAMES, "agreement"], rows)]
+            _Table(["methods", "P_S's test says",
+                    *(PHYSICS_NAMES[o] for o in next(iter(pooled["counts"].values()))),
+                    "agreement"], rows)]
 
 
 def _comparators_csv(comparators: dict, points: list[tuple[str, dict]]) -> str:
