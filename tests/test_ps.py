@@ -16,9 +16,9 @@ from planner.owner.stable_poses import part_stable_poses
 from planner.owner.upload import build_package
 from planner.package import read_package, write_package
 from planner.roles import ROLE_PUBLIC
-from planner.service.collision import CollisionChecker
+from planner.service.collision import FLAG_NAMES, CollisionChecker
 from planner.service.params import MARGIN_COST
-from planner.service.plan import BLOCK, PlanParams, _candidates, plan_grasps
+from planner.service.plan import BLOCK, PlanParams, _candidates, _PoseCollisions, plan_grasps
 from planner.service.quality import characteristic_length, ferrari_canny
 from planner.rotations import axis_angle_matrix
 from planner.service.rays import RayScene
@@ -385,5 +385,82 @@ def test_a_margin_that_costs_the_best_grasps_is_halved_at_every_tau(pulley_packa
     assert kept  # pose 0 (1 mm costs pose 1 0.12 of P_F, so a 1 mm plan halves it again)
     made = run_cli("plan", path, "--n", "100", "--min-prob", "0.1", "-o", tmp_path / "g.json")
     assert made.exit_code == 0, made.stderr
-    assert ("clearance margin lowered the best P_F from 0.60 to 0.44, so this pose is planned "
-            "at 1 mm (best 0.60)") in made.stderr
+    assert ("clearance margin lowered the best P_F to 0.44 (0.60 or more without it), so this "
+            "pose is planned at 1 mm (best 0.60)") in made.stderr
+
+
+@pytest.fixture(scope="module")
+def connector_package():
+    """The built-in connector, unmasked, with its six stable poses: every pose's best P_S
+    grasps are within 2 mm of the part."""
+    part = load_part("builtin:connector")
+    return build_package(part, mask_part(part, np.zeros(len(part.mesh.faces), bool), "delete"),
+                         part_stable_poses(part))
+
+
+def test_collisions_at_a_smaller_margin_are_those_of_a_fresh_check(connector_package):
+    """_PoseCollisions answers a smaller margin from the plan's (checking again only what it
+    cannot infer); its flags are exactly a checker's at that margin, whichever margin was asked
+    first."""
+    package = connector_package
+    params = PlanParams()
+    candidates, _ = _candidates(package, GRIPPER, params, np.random.SeedSequence(0).spawn(4))
+    checkers = {m: CollisionChecker(package.vertices, package.faces, GRIPPER, margin=m)
+                for m in (0.002, 0.001, 0.0)}
+    pose = package.poses[0]
+    blocks = range(-(-len(candidates.widths) // BLOCK))
+    for order in ((0.0, 0.001), (0.001, 0.0)):
+        collisions = _PoseCollisions(pose, candidates, checkers[0.002])
+        for margin in order:
+            for block in blocks:
+                rows = slice(block * BLOCK, (block + 1) * BLOCK)
+                _, _, frames, _ = checkers[margin].grasp_frames(
+                    candidates.centers[rows], candidates.axes[rows], candidates.widths[rows],
+                    pose.T_table_part)
+                fresh = checkers[margin].check(frames, candidates.widths[rows],
+                                               pose.T_table_part)
+                got = collisions.block(block, checkers[margin])
+                for name in FLAG_NAMES:
+                    assert np.array_equal(getattr(got, name), getattr(fresh, name)), name
+        freed = sum(int((collisions.block(b, checkers[0.0]).free
+                         & ~collisions.block(b).free).sum()) for b in blocks)
+        assert freed > 100  # the margin blocks many candidates that margin 0 frees
+
+
+def test_a_ps_margin_test_decides_as_the_exhaustive_one_and_halves_to_a_half_plan(
+        connector_package):
+    """With P_S the margin test stops at the first block that beats the kept best by more than
+    MARGIN_COST, so its ``without`` is a lower bound of the exhaustive best without the margin
+    (a plan at margin 0 that keeps every grasp), and exact where the margin is kept. It decides
+    as the exhaustive comparison would, and a pose it halves gets exactly the grasps (and P_S,
+    from the same samples) of a plan made at half the margin where that plan keeps it."""
+    package = connector_package
+    plans = {m: plan_grasps(package, GRIPPER, PlanParams(n=100_000, tau=0.0, min_prob=0.0,
+                                                         metric="ps", clearance_margin=m))
+             for m in (0.002, 0.001, 0.0)}
+    exhaustive = {p["pose_id"]: max(g["p_s"] for g in p["grasps"]) for p in plans[0.0]["poses"]}
+    lower, kept = 0, 0
+    for margin in (0.002, 0.001):
+        for pose in plans[margin]["poses"]:
+            test, best = pose["margin_test"], exhaustive[pose["pose_id"]]
+            halved = pose["clearance_margin"] < margin
+            assert halved == (best - test["with"] > MARGIN_COST)
+            assert test["without"] <= best
+            if halved:
+                assert test["without"] - test["with"] > MARGIN_COST
+                assert pose["clearance_margin"] == margin / 2
+                assert test["half"] == max(g["p_s"] for g in pose["grasps"])
+                lower += test["without"] < best
+            else:
+                assert test["without"] == best and test["half"] is None
+                kept += 1
+    assert lower and kept  # the shortcut was taken, and the exact case seen
+    direct = {p["pose_id"]: p for p in plans[0.001]["poses"]}
+    matched = 0
+    for pose in plans[0.002]["poses"]:
+        half = direct[pose["pose_id"]]
+        if pose["clearance_margin"] == 0.001 and half["clearance_margin"] == 0.001:
+            assert [(g["candidate"], g["p_s"]) for g in pose["grasps"]] == [
+                (g["candidate"], g["p_s"]) for g in half["grasps"]]
+            matched += 1
+    assert matched

@@ -43,9 +43,9 @@ MARGIN_COST = 0.1
 """The most the clearance margin may lower the best metric of a pose's grasps (P_F or P_S)
 before the pose is planned at half the margin (or, where half leaves no grasp, without it).
 Tested only where the walk with the margin went through every candidate (it accepted fewer than
-``n``); each best is over every candidate that is collision-free at that margin and closes on
-public faces, whatever tau, so the test depends on geometry and the metric only and halves the
-same poses at every tau. ariac_pulley lying flat is the case it was made for: the 2 mm margin
+``n``); it decides as if each best were over every candidate that is collision-free at that
+margin and closes on public faces, whatever tau (it stops looking once the answer is known), so
+it depends on geometry and the metric only and halves the same poses at every tau. ariac_pulley lying flat is the case it was made for: the 2 mm margin
 lowers its best P_F from 0.60 to 0.44 (its best grasps reach into the web between rim and hub,
 0.8-1.8 mm from the walls, and lift 9 of 10 in physics; those the margin leaves fall out), and
 1 mm keeps 0.60. Half, not none: v_pulley's grasps that only a zero margin admits graze its

@@ -70,6 +70,7 @@ from planner.service.collision import (
     DEFAULT_TABLE_TOLERANCE,
     FLAG_NAMES,
     CollisionChecker,
+    CollisionResult,
 )
 from planner.service.params import MARGIN_COST, PlanParams, RobustnessParams, planned_poses
 from planner.service.rays import RayScene
@@ -159,6 +160,15 @@ def _robustness_block_in_worker(args):
     return _robustness_block(_WORKER["scene"], _WORKER["checker"], *args)
 
 
+def _child(seq: np.random.SeedSequence, *key: int) -> np.random.SeedSequence:
+    """The descendant ``key`` of ``seq``: what ``seq.spawn`` gives as child ``key[0]`` (and
+    that child's spawn as child ``key[1]``, ...) on a fresh ``seq``. Unlike spawn, which counts
+    the children it made, it is the same however often it is asked for, so the robustness at
+    every clearance margin of a plan draws the same samples."""
+    return np.random.SeedSequence(seq.entropy, spawn_key=seq.spawn_key + key,
+                                  pool_size=seq.pool_size)
+
+
 class _Robustness:
     """The robustness of the candidates, computed on demand, block by block.
 
@@ -180,9 +190,9 @@ class _Robustness:
         self._blocks = max(1, math.ceil(len(candidates.widths) / BLOCK))
         self.metric = params.metric
         if self.metric == "pf":
-            self._seeds = streams[_STREAM_PF].spawn(self._blocks)
+            self._seeds = [_child(streams[_STREAM_PF], k) for k in range(self._blocks)]
         else:
-            self._pose_streams = streams[_STREAM_PS].spawn(len(package.poses))
+            self._ps_stream = streams[_STREAM_PS]
         self.scene = RayScene(package.vertices, package.faces)
         self.checker = checker
         self._checker_args = (gripper, params.backoff, params.clearance, DEFAULT_TABLE_TOLERANCE,
@@ -198,7 +208,7 @@ class _Robustness:
         """Make ``pose`` (the package's pose ``index``) the current one (``ps`` forgets the
         previous pose's values; ``pf`` keeps its pose-free P_F)."""
         if self.metric == "ps":
-            self._seeds = self._pose_streams[index].spawn(self._blocks)
+            self._seeds = [_child(self._ps_stream, index, k) for k in range(self._blocks)]
             self._T_table_part = pose.T_table_part
             self.p_f = np.full(len(self._c.widths), np.nan)
             self.p_s = np.full(len(self._c.widths), np.nan)
@@ -264,6 +274,55 @@ def _collisions(pose, candidates: _Candidates, checker: CollisionChecker, index)
     return checker.check(frames, widths, pose.T_table_part)
 
 
+class _PoseCollisions:
+    """One pose's collision results, block by block, at the plan's clearance margin and at
+    smaller ones, each computed once.
+
+    A smaller margin shrinks only the boxes tested against the masked mesh: the too-wide,
+    from-below, table and inside tests and the slide along the pads do not use it
+    (:mod:`planner.service.collision`). So at a smaller margin a candidate keeps every flag of
+    the plan's margin but ``mesh_collision``, and only the candidates that hit the mesh there
+    are checked again, less those known to hit it at a still smaller margin (they hit it at
+    this one too) and those known free at a larger one (free at this one too).
+    """
+
+    def __init__(self, pose, candidates: _Candidates, checker: CollisionChecker):
+        self._pose, self._c, self._checker = pose, candidates, checker
+        self._results: dict[float, dict[int, CollisionResult]] = {checker.margin: {}}
+
+    def block(self, block: int, checker: CollisionChecker | None = None) -> CollisionResult:
+        """The collision result of candidate block ``block`` (BLOCK rows, fewer in the last)
+        with ``checker`` (a checker of the same mesh at a margin at most the plan's; None: the
+        plan's own)."""
+        checker = checker or self._checker
+        known = self._results.setdefault(checker.margin, {})
+        if block not in known:
+            rows = slice(block * BLOCK, (block + 1) * BLOCK)
+            if checker is self._checker:
+                known[block] = _collisions(self._pose, self._c, checker, rows)
+            else:
+                known[block] = self._at_smaller_margin(block, checker)
+        return known[block]
+
+    def _at_smaller_margin(self, block: int, checker: CollisionChecker) -> CollisionResult:
+        base = self.block(block)
+        hit = base.mesh_collision.copy()
+        rows = np.flatnonzero(hit)
+        for margin, results in self._results.items():
+            if margin != checker.margin and block in results:
+                theirs = results[block].mesh_collision[rows]
+                if margin < checker.margin:
+                    rows = rows[~theirs]  # hit there, so hit here
+                else:
+                    hit[rows[~theirs]] = False  # free there, so free here
+                    rows = rows[theirs]
+        if len(rows) == 0:
+            return replace(base, mesh_collision=hit, fcl_queries=0)
+        again = _collisions(self._pose, self._c, checker, block * BLOCK + rows)
+        hit[rows[again.free]] = False
+        return replace(base, mesh_collision=hit, fcl_queries=again.fcl_queries)
+
+
 @dataclass
 class _Walk:
     """One pose's walk of the candidates (:func:`_plan_pose`).
@@ -285,14 +344,15 @@ class _Walk:
 
 
 def _plan_pose(pose, candidates: _Candidates, cache: _Robustness,
-               checker: CollisionChecker, params: PlanParams, max_opening: float,
-               group: int, progress: Callable[[int], None]) -> _Walk:
+               collide: Callable[[int], CollisionResult], params: PlanParams,
+               max_opening: float, group: int, progress: Callable[[int], None]) -> _Walk:
     """The walk of one pose (:class:`_Walk`): its accepted candidates, in candidate order.
 
-    Blocks are taken ``group`` at a time (the workers' robustness runs in parallel over a
-    group). Per block the cheap tests come first: the gripper collision tests (table, inside,
-    mesh) on every candidate, then the metric (P_F or P_S) and the nominal closing only for
-    the collision-free ones.
+    ``collide(block)`` is the collision result of a candidate block at the walk's margin
+    (:meth:`_PoseCollisions.block`). Blocks are taken ``group`` at a time (the workers'
+    robustness runs in parallel over a group). Per block the cheap tests come first: the
+    gripper collision tests (table, inside, mesh) on every candidate, then the metric (P_F or
+    P_S) and the nominal closing only for the collision-free ones.
     """
     counts = {"evaluated": 0, **{name: 0 for name in FLAG_NAMES}, "robust": 0,
               "not_public": 0, "accepted": 0}
@@ -303,8 +363,7 @@ def _plan_pose(pose, candidates: _Candidates, cache: _Robustness,
         if counts["accepted"] >= params.n:
             break
         group_blocks = range(first, min(first + group, blocks))
-        results = {b: _collisions(pose, candidates, checker, slice(b * BLOCK, (b + 1) * BLOCK))
-                   for b in group_blocks}
+        results = {b: collide(b) for b in group_blocks}
         cache.compute({b: r.free for b, r in results.items()})
         for block, result in results.items():
             if counts["accepted"] >= params.n:
@@ -340,44 +399,76 @@ def _plan_pose(pose, candidates: _Candidates, cache: _Robustness,
 
 
 def _margin_test(pose, candidates: _Candidates, walk: _Walk, cache: _Robustness,
-                 levels: dict[str, tuple[CollisionChecker, _Robustness]],
-                 max_opening: float) -> dict:
-    """The best metric a pose's grasps can have at the clearance margin, at half of it and
-    without it.
+                 without: tuple[CollisionChecker, _Robustness], collisions: _PoseCollisions,
+                 max_opening: float, group: int) -> dict:
+    """Whether a pose's clearance margin costs its best grasp more than :data:`MARGIN_COST`:
+    ``{"with", "half", "without"}``, the highest metric over candidates that are collision-free
+    and close on public faces (whatever tau), with the margin and without it (None where there
+    is none); ``half`` is None here (:func:`plan_grasps` sets it where it plans the pose at half
+    the margin).
 
     ``walk`` is the pose's walk with the margin, and went through every candidate (it accepted
-    fewer than ``n``); ``cache`` its robustness; ``levels`` the checker and robustness at half
-    the margin (``"half"``) and without it (``"without"``), for ``ps`` already begun on this
-    pose. Only the candidates the margin walk found hitting the part are checked again: the
-    margin grows the boxes against the part only, so every other verdict is the same at any
-    margin.
-
-    Returns ``{"with", "half", "without"}``, each the highest metric (float) over the
-    candidates that are collision-free at that margin and close on public faces (whatever
-    tau), or None where there are none. With ``pf`` (the same P_F at every margin) and a
-    ``with``, the blocked candidates whose P_F cannot beat it by more than :data:`MARGIN_COST`
-    are not checked again, so ``half`` and ``without`` are then exact only where they decide
-    (above that; else they are ``with``).
+    fewer than ``n``); ``cache`` its robustness; ``without`` the checker and robustness at
+    margin 0, for ``ps`` already begun on this pose. ``with`` is exact. Without the margin the
+    candidates are looked at block by block, in candidate order (computed ``group`` blocks at a
+    time), and the test stops at the first block that holds one whose metric beats ``with`` by
+    more than MARGIN_COST (any, where ``with`` is None): the margin then costs too much
+    (:func:`_costs_too_much`), and ``without`` is the best of the blocks up to that one, a
+    lower bound. Otherwise every candidate
+    was looked at and ``without`` is exact with ``ps``; with ``pf`` (the same P_F at every
+    margin) only the candidates that hit the part with the margin and whose P_F beats ``with``
+    by more than MARGIN_COST are checked again, so it is then ``with``. Where ``with`` is above
+    1 - MARGIN_COST nothing can beat it and nothing is looked at: ``without`` is ``with``.
     """
-    test = {"with": _best(cache.score[walk.accessible])}
-    blocked = walk.blocked
-    if test["with"] is not None and levels["without"][1] is cache:
-        # pf: the metric does not depend on the margin, so only a blocked candidate that could
-        # beat the best kept one by more than MARGIN_COST can change the pose's margin
-        cache.compute(_block_masks(blocked, len(candidates.widths)))
-        blocked = blocked[cache.score[blocked] > test["with"] + MARGIN_COST]
-    freed = _free_rows(pose, candidates, blocked, levels["without"][0])
-    closing = close_jaws(cache.scene, candidates.centers[freed], candidates.axes[freed],
-                         max_opening)
-    freed = freed[_touches_public_only(closing, cache.roles, candidates.axes[freed])]
-    rows = {"without": np.concatenate([walk.accessible, freed]),
-            "half": np.concatenate([walk.accessible,
-                                    _free_rows(pose, candidates, freed, levels["half"][0])])}
-    for name in ("half", "without"):
-        level_cache = levels[name][1]
-        level_cache.compute(_block_masks(rows[name], len(candidates.widths)))
-        test[name] = _best(level_cache.score[rows[name]])
-    return test
+    kept = _best(cache.score[walk.accessible])
+    if not _beats(np.ones(1), kept)[0]:  # no metric (at most 1) can beat it by MARGIN_COST
+        return {"with": kept, "half": None, "without": kept}
+    checker, level_cache = without
+    pf = level_cache is cache
+    total = len(candidates.widths)
+    blocks = math.ceil(total / BLOCK)
+    best = None
+    for first in range(0, blocks, group):
+        span = range(first, min(first + group, blocks))
+        if pf:
+            blocked = np.concatenate([
+                b * BLOCK + np.flatnonzero(collisions.block(b).inside
+                                           | collisions.block(b).mesh_collision) for b in span])
+            cache.compute(_block_masks(blocked, total))
+            freed = _free_rows(pose, candidates, blocked[_beats(cache.score[blocked], kept)],
+                               checker)
+        else:
+            freed = np.concatenate([b * BLOCK + np.flatnonzero(collisions.block(b, checker).free
+                                                               & ~collisions.block(b).free)
+                                    for b in span])
+        closing = close_jaws(cache.scene, candidates.centers[freed], candidates.axes[freed],
+                             max_opening)
+        looked = freed[_touches_public_only(closing, cache.roles, candidates.axes[freed])]
+        if not pf:  # P_S grows as the margin shrinks: the grasps kept with it count too
+            ends = np.searchsorted(walk.accessible, [first * BLOCK, span[-1] * BLOCK + BLOCK])
+            looked = np.concatenate([walk.accessible[ends[0]:ends[1]], looked])
+        level_cache.compute(_block_masks(looked, total))
+        for block in span:  # block by block, so that where it stops does not depend on group
+            found = _best(level_cache.score[looked[looked // BLOCK == block]])
+            if found is not None and (best is None or found > best):
+                best = found
+                if _beats(np.array([found]), kept)[0]:
+                    return {"with": kept, "half": None, "without": best}
+    return {"with": kept, "half": None, "without": kept if best is None and pf else best}
+
+
+def _beats(scores: np.ndarray, kept: float | None) -> np.ndarray:
+    """(k,) bool: the metrics ``scores`` (k,) beat the best kept with the margin by more than
+    :data:`MARGIN_COST` (all of them where nothing was kept)."""
+    return np.ones(len(scores), bool) if kept is None else scores - kept > MARGIN_COST
+
+
+def _costs_too_much(test: dict) -> bool:
+    """The clearance margin costs the pose too much (``test`` of :func:`_margin_test`): it
+    lowers the best metric by more than :data:`MARGIN_COST`, or leaves no grasp that no margin
+    has."""
+    return test["without"] is not None and bool(
+        _beats(np.array([test["without"]]), test["with"])[0])
 
 
 def _best(scores: np.ndarray) -> float | None:
@@ -402,17 +493,6 @@ def _block_masks(rows: np.ndarray, total: int) -> dict[int, np.ndarray]:
         mask[rows[rows // BLOCK == block] - block * BLOCK] = True
         masks[int(block)] = mask
     return masks
-
-
-def _pose_margin(test: dict, margin: float) -> float:
-    """The clearance margin a pose is planned at (``test`` from :func:`_margin_test`): the
-    plan's, unless it costs the pose's best grasp more than :data:`MARGIN_COST` of the metric
-    (or leaves none that another margin has); then half of it where that leaves a grasp, else
-    none."""
-    kept, half, without = test["with"], test["half"], test["without"]
-    if without is None or (kept is not None and without - kept <= MARGIN_COST):
-        return margin
-    return margin / 2 if half is not None else 0.0
 
 
 def _grasp_records(pose, walk: _Walk, candidates: _Candidates, cache: _Robustness) -> list[dict]:
@@ -448,7 +528,8 @@ def _margin_level(package, candidates, gripper, params: PlanParams, streams, wor
                   cache: _Robustness, margin: float) -> tuple[CollisionChecker, _Robustness]:
     """The collision checker and robustness of a pose planned at another clearance margin:
     with ``pf`` the same robustness (P_F does not depend on the pose or the margin), with
-    ``ps`` its own (P_S tests each sample's approach at the margin)."""
+    ``ps`` its own (P_S tests each sample's approach at the margin), drawing the same samples
+    as ``cache``, so a candidate's P_S can only grow as the margin shrinks."""
     params = replace(params, clearance_margin=margin)
     checker = CollisionChecker(package.vertices, package.faces, gripper,
                                backoff=params.backoff, clearance=params.clearance, margin=margin)
@@ -494,23 +575,30 @@ def plan_grasps(package: UploadPackage, gripper: ParallelJawGripper, params: Pla
             start = time.perf_counter()
             margin, pose_cache = params.clearance_margin, cache
             pose_cache.begin_pose(index, pose)
-            walk = _plan_pose(pose, candidates, pose_cache, checker, params, gripper.max_opening,
-                              workers, step)
+            collisions = _PoseCollisions(pose, candidates, checker)
+            walk = _plan_pose(pose, candidates, pose_cache, collisions.block, params,
+                              gripper.max_opening, workers, step)
             test = None
             if margin > 0 and walk.counts["accepted"] < params.n:  # every candidate walked
                 if levels is None:
-                    levels = {name: _margin_level(package, candidates, gripper, params, streams,
-                                                  workers, cache, level)
-                              for name, level in (("half", margin / 2), ("without", 0.0))}
+                    levels = {level: _margin_level(package, candidates, gripper, params, streams,
+                                                   workers, cache, level)
+                              for level in (margin / 2, 0.0)}
                 for _, level_cache in levels.values():
                     level_cache.begin_pose(index, pose)
-                test = _margin_test(pose, candidates, walk, cache, levels, gripper.max_opening)
-                margin = _pose_margin(test, margin)
-                if margin != params.clearance_margin:
-                    level_checker, pose_cache = levels["half" if margin > 0 else "without"]
-                    walk = _plan_pose(  # not counted again in the progress
-                        pose, candidates, pose_cache, level_checker, params,
-                        gripper.max_opening, workers, lambda k: None)
+                test = _margin_test(pose, candidates, walk, cache, levels[0.0], collisions,
+                                    gripper.max_opening, workers)
+                if _costs_too_much(test):  # half the margin, or none where half has no grasp
+                    for level, (level_checker, pose_cache) in levels.items():
+                        walk = _plan_pose(  # not counted again in the progress
+                            pose, candidates, pose_cache,
+                            lambda b, c=level_checker: collisions.block(b, c), params,
+                            gripper.max_opening, workers, lambda k: None)
+                        margin = level
+                        if level > 0:
+                            test["half"] = _best(pose_cache.score[walk.accessible])
+                        if len(walk.accessible):
+                            break
             grasps = _grasp_records(pose, walk, candidates, pose_cache)
             records.append({
                 "pose_id": pose.id,

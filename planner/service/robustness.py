@@ -314,8 +314,9 @@ def probability_success(scene: RayScene, roles: np.ndarray, checker, centers: np
         planner's (:meth:`CollisionChecker.grasp_frames
         <planner.service.collision.CollisionChecker.grasp_frames>`, slid along the pads where
         the table needs it)
-    params : RobustnessParams; rng : numpy Generator, advanced by 10 * samples * n float64
-        standard normals, grasp-major (grasp i gets the same numbers whatever ``only`` is)
+    params : RobustnessParams; rng : numpy Generator, advanced by 10 * samples float64
+        standard normals per grasp up to the last one evaluated, grasp-major (grasp i gets the
+        same numbers whatever ``only`` is)
     only : optional (n,) bool, evaluate only these grasps (the others get NaN)
     length : optional float > 0, the characteristic length L (m) of the epsilon's torques
         (:func:`planner.service.quality.characteristic_length`); the samples drawn are the same
@@ -340,14 +341,20 @@ def probability_success(scene: RayScene, roles: np.ndarray, checker, centers: np
     batch = max(1, PS_BATCH_COLUMNS // s)
     # the nominal frames exactly as the planner builds them (from the axes as given), slid
     # along the pads where the table needs it: the jaws close on the line ``slide`` ahead of
-    # the frame origin along the approach (the contacts' line of the nominal grasp)
-    _, _, frames, slide = checker.grasp_frames(centers, given_axes, widths, T_table_part)
+    # the frame origin along the approach (the contacts' line of the nominal grasp); only for
+    # the grasps evaluated, and the noise only up to the last of them (grasp i's numbers are
+    # the same either way)
+    picked = np.flatnonzero(wanted)
+    frames, slide = np.zeros((len(centers), 4, 4)), np.zeros(len(centers))
+    _, _, frames[picked], slide[picked] = checker.grasp_frames(
+        centers[picked], given_axes[picked], widths[picked], T_table_part)
+    end = picked[-1] + 1 if len(picked) else 0
     table_x, table_y, up = (T_table_part[i, :3, None] for i in range(3))
     sigma_o, sigma_g = params.sigma_object_rotation, params.sigma_gripper_rotation
     sigma_ot, sigma_gt = params.sigma_object_translation, params.sigma_gripper_translation
     p_f, p_s, e_s = (np.full(len(centers), np.nan) for _ in range(3))
-    for start in range(0, len(centers), batch):
-        stop = min(start + batch, len(centers))
+    for start in range(0, end, batch):
+        stop = min(start + batch, end)
         z = rng.standard_normal((stop - start, NOISE_PER_SAMPLE, s))
         rows = start + np.flatnonzero(wanted[start:stop])
         if len(rows) == 0:

@@ -167,7 +167,8 @@ def _waived(pose: dict, margin: float, metric: str) -> str:
         return ""
     test, name = pose["margin_test"], "P_F" if metric == "pf" else "P_S"
     why = ("left no grasp" if test["with"] is None else
-           f"lowered the best {name} from {test['without']:.2f} to {test['with']:.2f}")
+           f"lowered the best {name} to {test['with']:.2f} ({test['without']:.2f} or more "
+           "without it)")
     kept = pose["clearance_margin"]
     then = (f"at {kept * 1000:g} mm (best {test['half']:.2f})" if kept > 0 else "without it")
     return f"; the {margin * 1000:g} mm clearance margin {why}, so this pose is planned {then}"
