@@ -6,8 +6,9 @@ first label, it masks the part with bbox and hull and plans the most probable st
 each margin (franka_hand, the planner's defaults otherwise), printing the grasps returned per
 method and margin: a pose that keeps fewer than ``n`` lost candidates to the margin. Where the
 planner tested what the margin costs the pose (its walk with the margin went through every
-candidate), the best P_F with and without it follows in brackets, and the margin the pose was
-planned at where that is less (grasps.json ``margin_test``, docs/method.md).
+candidate), the best P_F with and without it follows in brackets (without it: a lower bound
+where the margin costs more than 0.1, docs/formats.md), and the margin the pose was planned at
+where that is less (grasps.json ``margin_test``, docs/method.md).
 """
 
 from __future__ import annotations
