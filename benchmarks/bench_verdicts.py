@@ -31,8 +31,7 @@ from planner.package import read_package
 from planner.roles import ROLE_PUBLIC
 from planner.service.rays import RayScene
 from planner.service.robustness import close_jaws
-from sim.evaluation.comparators import trial_verdicts
-from sim.perturbation import Perturbation
+from sim.evaluation.comparators import executed_grippers, trial_verdicts
 from sim.simulate import read_grasps
 
 
@@ -41,20 +40,13 @@ def _rows(path: Path) -> list[dict]:
                         if line.strip()) if r["outcome"] != "sim_error"]
 
 
-def _reasons(package, plan: dict, rows: list[dict], max_opening: float):
+def _reasons(package, grasps, rows: list[dict], max_opening: float):
     """(reason, lifted, cone excess in degrees or None) of each trial of ``rows`` (the
-    no-closure ones of one method and part): the first of the sample test's conditions that
-    fails at the trial's executed gripper."""
+    no-closure ones of one method and part, of the grasps of ``grasps``): the first of the
+    sample test's conditions that fails at the trial's executed gripper."""
     if not rows:
         return
-    grasps = {(p["pose_id"], g["id"]): (p, g) for p in plan["poses"] for g in p["grasps"]}
-    frames, slides = [], []
-    for r in rows:
-        pose, g = grasps[(r["pose_id"], r["grasp_id"])]
-        frames.append(Perturbation.of_row(r).gripper_in_part(pose["T_table_part"],
-                                                             g["T_part_gripper"]))
-        slides.append(g.get("slide", 0.0))
-    T, slides = np.array(frames), np.array(slides)
+    T, slides, _ = executed_grippers(grasps, rows)
     axes = T[:, :3, 1]
     closing = close_jaws(RayScene(package.vertices, package.faces),
                          T[:, :3, 3] + slides[:, None] * T[:, :3, 2], axes, max_opening)
@@ -93,11 +85,12 @@ def main() -> None:
             path = folder / f"tau0.{method}.grasps.json"
             plan, package = json.loads(path.read_text()), read_package(folder / f"{method}.ppgp")
             gripper = ParallelJawGripper.from_dict(plan["gripper"])
-            verdicts = trial_verdicts(package, gripper, plan, read_grasps(path), rows)
+            grasps = read_grasps(path)
+            verdicts = trial_verdicts(package, gripper, plan, grasps, rows)
             for r, v in zip(rows, verdicts):
                 outcomes[v][r["outcome"]] += 1
             refused = [r for r, v in zip(rows, verdicts) if v == "no_closure"]
-            for reason, lifted, beyond in _reasons(package, plan, refused, gripper.max_opening):
+            for reason, lifted, beyond in _reasons(package, grasps, refused, gripper.max_opening):
                 counts[reason]["lifted" if lifted else "failed"] += 1
                 if beyond is not None:
                     excess[lifted].append(beyond)

@@ -86,13 +86,21 @@ class Perturbation:
         T[1, 3] += self.object_dy
         return T
 
-    def gripper_in_part(self, T_rest: np.ndarray, T_part_gripper: np.ndarray) -> np.ndarray:
-        """(4, 4) the executed gripper in the frame of the part where it rests: the part at
-        :meth:`object_pose` of ``T_rest``, the gripper carried by the nominal ``T_rest`` at
-        :meth:`gripper_pose` of ``T_part_gripper`` (the pre-grasp of :mod:`sim.trial`)."""
+    def executed(self, T_rest: np.ndarray,
+                 T_part_gripper: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(T_part, T_grasp), each (4, 4) in the table frame: the part where it rests, at
+        :meth:`object_pose` of ``T_rest``, and the grasp pose of the gripper, carried by the
+        nominal ``T_rest`` at :meth:`gripper_pose` of ``T_part_gripper`` (the pre-grasp of
+        :mod:`sim.trial`)."""
         T_rest = np.asarray(T_rest, dtype=float)
-        T_grasp = T_rest @ self.gripper_pose(np.asarray(T_part_gripper, dtype=float))
-        return np.linalg.solve(self.object_pose(T_rest), T_grasp)
+        return (self.object_pose(T_rest),
+                T_rest @ self.gripper_pose(np.asarray(T_part_gripper, dtype=float)))
+
+    def gripper_in_part(self, T_rest: np.ndarray, T_part_gripper: np.ndarray) -> np.ndarray:
+        """(4, 4) the executed gripper (:meth:`executed`) in the frame of the part where it
+        rests."""
+        T_part, T_grasp = self.executed(T_rest, T_part_gripper)
+        return np.linalg.solve(T_part, T_grasp)
 
     @classmethod
     def of_row(cls, row: dict) -> "Perturbation":

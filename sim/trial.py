@@ -460,9 +460,8 @@ def pregrasp_scene(body: PartBody, g: ParallelJawGripper, settled: dict,
     world = process_world()
     world.reset(s.time_step, s.solver_iterations, s.gravity)
     plane = _add_table(world, s, perturbation.mu)
-    T_part = perturbation.object_pose(T_rest)
+    T_part, T_grasp = perturbation.executed(T_rest, T_part_gripper)
     part = world.load_part(body, T_part, perturbation.mu, friction_anchor=True)
-    T_grasp = T_rest @ perturbation.gripper_pose(T_part_gripper)
     T_pre = T_grasp.copy()
     T_pre[:3, 3] -= s.approach_distance * T_grasp[:3, 2]
     opening = min(width + s.clearance, g.max_opening)

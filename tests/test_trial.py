@@ -31,6 +31,7 @@ from sim.body import PartBody, load_part_body, prepare_part_body, read_manifest
 from sim.perturbation import Perturbation, draw
 from sim.trial import TrialSettings, pregrasp_scene, run_trial, settle_pose
 from sim.trial_log import OUTCOMES
+from tests.conftest import shared_path
 
 FRANKA = load_gripper("franka_hand")
 SETTINGS = TrialSettings()
@@ -452,8 +453,6 @@ def test_a_closed_part_coacd_calls_self_intersecting_is_decomposed_as_it_is():
     its surface at threshold 0.02 (the planned grasps' fingers then hit them). Decomposed as it
     is (here at threshold 0.3: one piece, the convex hull, 0.57 mm out after the rebuild), the
     piece's vertices lie on the true surface; an open mesh still gets coacd's rebuild."""
-    from tests.conftest import shared_path
-
     part = load_part(shared_path("tm_octagonal_pocket_bracket"), units="m")
     assert sim.body.preprocess_mode(part.mesh) == "off"
     outside = {}
@@ -609,8 +608,6 @@ def test_a_steel_dowel_pin_lying_flat_is_lifted_not_closed_through(tmp_path):
     from planner.owner.stable_poses import part_stable_poses
     from planner.owner.upload import build_package
     from planner.service.plan import PlanParams, plan_grasps
-    from tests.conftest import shared_path
-
     part = load_part(shared_path("tm_dowel_pin"), units="mm")
     poses = part_stable_poses(part)
     package = build_package(part, mask_part(part, np.zeros(len(part.mesh.faces), bool),

@@ -330,9 +330,8 @@ class _Walk:
     chosen : (k,) int, the accepted candidates in candidate order; contacts, normals : (k, 2,
     3) float, their nominal contacts (m) and unit normals; counts : dict (grasps.json counts);
     accessible : (a,) int, the candidates walked that are collision-free and whose noise-free
-    jaws close on public faces, whatever their metric; blocked : (b,) int, the candidates
-    walked that hit the part (``inside`` or ``mesh_collision``). A walk that accepted fewer
-    than ``n`` grasps went through every candidate, so these then cover them all.
+    jaws close on public faces, whatever their metric. A walk that accepted fewer than ``n``
+    grasps went through every candidate, so these then cover them all.
     """
 
     chosen: np.ndarray
@@ -340,7 +339,6 @@ class _Walk:
     normals: np.ndarray
     counts: dict
     accessible: np.ndarray
-    blocked: np.ndarray
 
 
 def _plan_pose(pose, candidates: _Candidates, cache: _Robustness,
@@ -356,7 +354,7 @@ def _plan_pose(pose, candidates: _Candidates, cache: _Robustness,
     """
     counts = {"evaluated": 0, **{name: 0 for name in FLAG_NAMES}, "robust": 0,
               "not_public": 0, "accepted": 0}
-    accepted, contacts, normals, accessible, blocked = [], [], [], [], []
+    accepted, contacts, normals, accessible = [], [], [], []
     total = len(candidates.widths)
     blocks = math.ceil(total / BLOCK)
     for first in range(0, blocks, group):
@@ -389,13 +387,12 @@ def _plan_pose(pose, candidates: _Candidates, cache: _Robustness,
             contacts.append(closing.contacts[ok])
             normals.append(closing.normals[ok])
             accessible.append(rows[public & walked])
-            blocked.append(start + np.flatnonzero((result.inside | result.mesh_collision) & seen))
             progress(last - start)
     if not accepted:
         empty = np.zeros(0, dtype=np.int64)
-        return _Walk(empty, np.zeros((0, 2, 3)), np.zeros((0, 2, 3)), counts, empty, empty)
+        return _Walk(empty, np.zeros((0, 2, 3)), np.zeros((0, 2, 3)), counts, empty)
     return _Walk(np.concatenate(accepted), np.concatenate(contacts), np.concatenate(normals),
-                 counts, np.concatenate(accessible), np.concatenate(blocked))
+                 counts, np.concatenate(accessible))
 
 
 def _margin_test(pose, candidates: _Candidates, walk: _Walk, cache: _Robustness,
@@ -421,7 +418,7 @@ def _margin_test(pose, candidates: _Candidates, walk: _Walk, cache: _Robustness,
     1 - MARGIN_COST nothing can beat it and nothing is looked at: ``without`` is ``with``.
     """
     kept = _best(cache.score[walk.accessible])
-    if not _beats(np.ones(1), kept)[0]:  # no metric (at most 1) can beat it by MARGIN_COST
+    if not _beats(1.0, kept):  # no metric (at most 1) can beat it by MARGIN_COST
         return {"with": kept, "half": None, "without": kept}
     checker, level_cache = without
     pf = level_cache is cache
@@ -430,10 +427,9 @@ def _margin_test(pose, candidates: _Candidates, walk: _Walk, cache: _Robustness,
     best = None
     for first in range(0, blocks, group):
         span = range(first, min(first + group, blocks))
-        if pf:
-            blocked = np.concatenate([
-                b * BLOCK + np.flatnonzero(collisions.block(b).inside
-                                           | collisions.block(b).mesh_collision) for b in span])
+        if pf:  # only a mesh collision can go with the margin (the inside test does not use it)
+            blocked = np.concatenate([b * BLOCK + np.flatnonzero(collisions.block(b).mesh_collision)
+                                      for b in span])
             cache.compute(_block_masks(blocked, total))
             freed = _free_rows(pose, candidates, blocked[_beats(cache.score[blocked], kept)],
                                checker)
@@ -452,23 +448,23 @@ def _margin_test(pose, candidates: _Candidates, walk: _Walk, cache: _Robustness,
             found = _best(level_cache.score[looked[looked // BLOCK == block]])
             if found is not None and (best is None or found > best):
                 best = found
-                if _beats(np.array([found]), kept)[0]:
+                if _beats(found, kept):
                     return {"with": kept, "half": None, "without": best}
     return {"with": kept, "half": None, "without": kept if best is None and pf else best}
 
 
-def _beats(scores: np.ndarray, kept: float | None) -> np.ndarray:
-    """(k,) bool: the metrics ``scores`` (k,) beat the best kept with the margin by more than
-    :data:`MARGIN_COST` (all of them where nothing was kept)."""
-    return np.ones(len(scores), bool) if kept is None else scores - kept > MARGIN_COST
+def _beats(scores, kept: float | None) -> np.ndarray:
+    """bool, shaped as ``scores`` (a float or an array): the metrics beat the best kept with
+    the margin by more than :data:`MARGIN_COST` (all of them where nothing was kept)."""
+    scores = np.asarray(scores, dtype=float)
+    return np.ones(scores.shape, bool) if kept is None else scores - kept > MARGIN_COST
 
 
 def _costs_too_much(test: dict) -> bool:
     """The clearance margin costs the pose too much (``test`` of :func:`_margin_test`): it
     lowers the best metric by more than :data:`MARGIN_COST`, or leaves no grasp that no margin
     has."""
-    return test["without"] is not None and bool(
-        _beats(np.array([test["without"]]), test["with"])[0])
+    return test["without"] is not None and bool(_beats(test["without"], test["with"]))
 
 
 def _best(scores: np.ndarray) -> float | None:

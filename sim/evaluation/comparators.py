@@ -180,6 +180,22 @@ TRIAL_VERDICTS = ("success", "no_closure", "within_margin", "collision_part",
 only the clearance margin makes (free at margin 0)."""
 
 
+def executed_grippers(grasps, rows) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The gripper each trial of ``rows`` executed, from its recorded perturbation
+    (:meth:`sim.perturbation.Perturbation.gripper_in_part`, the plan's stable pose for the
+    resting pose): frames (m, 4, 4) in the frame of the part where it rests, and the grasps'
+    slides and widths (m,), metres (``grasps`` a :class:`sim.simulate.GraspsFile` holding
+    the rows' grasps)."""
+    index = {(pose["pose_id"], g["id"]): (pose, g) for pose in grasps.poses
+             for g in pose["grasps"]}
+    chosen = [index[(r["pose_id"], r["grasp_id"])] for r in rows]
+    frames = np.array([Perturbation.of_row(r).gripper_in_part(pose["T_table_part"],
+                                                             g["T_part_gripper"])
+                       for r, (pose, g) in zip(rows, chosen)]).reshape(-1, 4, 4)
+    return (frames, np.array([g.get("slide", 0.0) for _, g in chosen]),
+            np.array([g["width"] for _, g in chosen]))
+
+
 def trial_verdicts(package: UploadPackage, gripper: ParallelJawGripper, plan: dict, grasps,
                    rows) -> list[str]:
     """What P_S's test of one sample says of each physics trial of ``rows`` (calibration rows
@@ -195,8 +211,6 @@ def trial_verdicts(package: UploadPackage, gripper: ParallelJawGripper, plan: di
     physics executed) and tested together per stable pose
     (:func:`planner.service.robustness.sample_verdicts`), with the checker the plan used for
     the pose (its clearance margin) and the trial's friction."""
-    index = {(pose["pose_id"], g["id"]): g for pose, chosen, _ in _chosen_poses(grasps)
-             for g in chosen}
     poses = {pose["pose_id"]: pose for pose in grasps.poses}
     scene = RayScene(package.vertices, package.faces)
     verdicts = [""] * len(rows)
@@ -204,12 +218,7 @@ def trial_verdicts(package: UploadPackage, gripper: ParallelJawGripper, plan: di
         pose = poses[pose_id]
         T_rest = np.asarray(pose["T_table_part"], dtype=np.float64)
         which = [k for k, r in enumerate(rows) if r["pose_id"] == pose_id]
-        chosen = [index[(pose_id, rows[k]["grasp_id"])] for k in which]
-        frames = np.array([Perturbation.of_row(rows[k]).gripper_in_part(T_rest,
-                                                                       g["T_part_gripper"])
-                           for k, g in zip(which, chosen)])
-        slides = np.array([g.get("slide", 0.0) for g in chosen])
-        widths = np.array([g["width"] for g in chosen])
+        frames, slides, widths = executed_grippers(grasps, [rows[k] for k in which])
         mu = np.array([rows[k]["mu"] for k in which])
         checker = plan_checker(package, gripper, plan["parameters"], pose)
         names = np.array(VERDICTS, dtype=object)[sample_verdicts(
