@@ -47,9 +47,10 @@ import copy
 import hashlib
 import math
 import multiprocessing
+import multiprocessing.forkserver
 import os
 import time
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import dataclass, replace
 from typing import Callable
 
@@ -136,6 +137,13 @@ def _pool_context() -> multiprocessing.context.BaseContext:
     return context
 
 
+def _start_pool_server() -> None:
+    """Start the pools' fork server now: it imports this module in the background (0.8 s),
+    while the plan makes its candidates, instead of when the first pool starts."""
+    _pool_context()
+    multiprocessing.forkserver.ensure_running()
+
+
 def _init_worker(vertices: np.ndarray, faces: np.ndarray, checker_args: tuple | None) -> None:
     _WORKER["scene"] = RayScene(vertices, faces)
     _WORKER["checker"] = (None if checker_args is None
@@ -218,32 +226,55 @@ class _Robustness:
         """(k,) the metric that thresholds and ranks: P_F or P_S (NaN where not computed)."""
         return self.p_f if self.metric == "pf" else self.p_s
 
+    @property
+    def parallel(self) -> bool:
+        """The blocks run in a pool of worker processes (:meth:`submit` returns at once)."""
+        return self._workers > 1
+
     def compute(self, needed: dict[int, np.ndarray]) -> None:
         """Make sure the metric is known for ``needed``: block -> (BLOCK,) bool rows of it."""
-        tasks = []
+        self.collect(self.submit(needed))
+
+    def submit(self, needed: dict[int, np.ndarray]) -> list[tuple]:
+        """Begin computing the metric for ``needed`` (as :meth:`compute`): in the pool, while
+        the caller goes on, when :attr:`parallel`, else here and now. Returns the work for
+        :meth:`collect` (or :meth:`cancel`): (block, (BLOCK,) bool rows computed, the
+        (p_f, p_s) of the block or a future of them) per block with rows not yet known."""
+        work = []
         for block, rows in needed.items():
             span = slice(block * BLOCK, (block + 1) * BLOCK)
             only = rows & np.isnan(self.score[span])
-            if only.any():
-                tasks.append((block, (self.roles, self._c.centers[span], self._c.axes[span],
-                                      self._c.widths[span], self._max_opening,
-                                      self._T_table_part, self._robustness, self._seeds[block],
-                                      only)))
-        if self._workers > 1 and len(tasks) > 1:
-            if self._pool is None:
-                self._pool = ProcessPoolExecutor(
-                    self._workers, mp_context=_pool_context(), initializer=_init_worker,
-                    initargs=(self._package.vertices, self._package.faces,
-                              self._checker_args if self.metric == "ps" else None))
-            results = self._pool.map(_robustness_block_in_worker, [args for _, args in tasks])
-        else:
-            results = (_robustness_block(self.scene, self.checker, *args) for _, args in tasks)
-        for (block, args), (p_f, p_s) in zip(tasks, results):
-            span = np.arange(block * BLOCK, block * BLOCK + len(p_f))
-            rows = span[args[-1]]
-            self.p_f[rows] = p_f[args[-1]]
+            if not only.any():
+                continue
+            args = (self.roles, self._c.centers[span], self._c.axes[span], self._c.widths[span],
+                    self._max_opening, self._T_table_part, self._robustness, self._seeds[block],
+                    only)
+            if self.parallel:
+                if self._pool is None:
+                    self._pool = ProcessPoolExecutor(
+                        self._workers, mp_context=_pool_context(), initializer=_init_worker,
+                        initargs=(self._package.vertices, self._package.faces,
+                                  self._checker_args if self.metric == "ps" else None))
+                work.append((block, only, self._pool.submit(_robustness_block_in_worker, args)))
+            else:
+                work.append((block, only, _robustness_block(self.scene, self.checker, *args)))
+        return work
+
+    def collect(self, work: list[tuple]) -> None:
+        """Wait for the work of :meth:`submit` and keep its values."""
+        for block, only, result in work:
+            p_f, p_s = result.result() if isinstance(result, Future) else result
+            rows = block * BLOCK + np.flatnonzero(only)
+            self.p_f[rows] = p_f[only]
             if p_s is not None:
-                self.p_s[rows] = p_s[args[-1]]
+                self.p_s[rows] = p_s[only]
+
+    @staticmethod
+    def cancel(work: list[tuple]) -> None:
+        """Drop the work of :meth:`submit` (what has not started does not run)."""
+        for _, _, result in work:
+            if isinstance(result, Future):
+                result.cancel()
 
     def close(self) -> None:
         if self._pool is not None:
@@ -350,19 +381,31 @@ def _plan_pose(pose, candidates: _Candidates, cache: _Robustness,
     (:meth:`_PoseCollisions.block`). Blocks are taken ``group`` at a time (the workers'
     robustness runs in parallel over a group). Per block the cheap tests come first: the
     gripper collision tests (table, inside, mesh) on every candidate, then the metric (P_F or
-    P_S) and the nominal closing only for the collision-free ones.
+    P_S) and the nominal closing only for the collision-free ones. With a pool, the next
+    group's collision tests run here while the workers compute this group's metric (one group
+    ahead: a walk that stops at ``n`` has tested one group more than it looked at).
     """
     counts = {"evaluated": 0, **{name: 0 for name in FLAG_NAMES}, "robust": 0,
               "not_public": 0, "accepted": 0}
     accepted, contacts, normals, accessible = [], [], [], []
     total = len(candidates.widths)
     blocks = math.ceil(total / BLOCK)
-    for first in range(0, blocks, group):
+    groups = [range(first, min(first + group, blocks)) for first in range(0, blocks, group)]
+    begun = {}  # group -> its collision results and its metric's work (:meth:`_Robustness.submit`)
+
+    def begin(g: int) -> None:
+        results = {b: collide(b) for b in groups[g]}
+        begun[g] = results, cache.submit({b: r.free for b, r in results.items()})
+
+    for g in range(len(groups)):
         if counts["accepted"] >= params.n:
             break
-        group_blocks = range(first, min(first + group, blocks))
-        results = {b: collide(b) for b in group_blocks}
-        cache.compute({b: r.free for b, r in results.items()})
+        if g not in begun:
+            begin(g)
+        if cache.parallel and g + 1 < len(groups):
+            begin(g + 1)
+        results, work = begun.pop(g)
+        cache.collect(work)
         for block, result in results.items():
             if counts["accepted"] >= params.n:
                 break
@@ -388,6 +431,8 @@ def _plan_pose(pose, candidates: _Candidates, cache: _Robustness,
             normals.append(closing.normals[ok])
             accessible.append(rows[public & walked])
             progress(last - start)
+    for _, work in begun.values():
+        cache.cancel(work)
     if not accepted:
         empty = np.zeros(0, dtype=np.int64)
         return _Walk(empty, np.zeros((0, 2, 3)), np.zeros((0, 2, 3)), counts, empty)
@@ -551,7 +596,8 @@ def plan_grasps(package: UploadPackage, gripper: ParallelJawGripper, params: Pla
     poses_done : optional callback(poses_planned, poses_to_plan), once before the first pose
         and after each
     """
-    pool_size(workers, 1)  # refuse a bad count before the work
+    if pool_size(workers, 2) > 1:  # (refuses a bad count before the work)
+        _start_pool_server()
     streams = np.random.SeedSequence(params.seed).spawn(4)
     candidates, notes = _candidates(package, gripper, params, streams)
     workers = pool_size(workers, math.ceil(len(candidates.widths) / BLOCK))
